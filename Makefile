@@ -1,0 +1,37 @@
+# AMB rotor-drop bench. `make demo` runs the main job, `make test` the test suite; both create
+# or reuse .venv with the pinned packages first (make setup), so a fresh clone needs nothing else.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-$(shell cat requirements.txt constraints.txt */setup.py | sha1sum | cut -c1-12)
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export PYTHONUNBUFFERED := 1
+
+.PHONY: setup test demo bench colcon clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt sim_node/setup.py controller_node/setup.py daq_node/setup.py
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip==26.3
+	$(BIN)/python -m pip install --quiet -r requirements.txt -c constraints.txt
+	$(BIN)/python -m pip install --quiet --no-deps -e sim_node -e controller_node -e daq_node
+	@rm -f $(VENV)/.installed-*
+	@touch $@
+	@echo "setup: $(VENV) ready"
+
+test: setup
+	$(BIN)/python -m pytest -q tests
+
+demo: setup
+	$(BIN)/amb-bench demo
+
+bench: setup
+	$(BIN)/python bench/run_all.py
+
+colcon: setup
+	cd ros_ws && ../$(BIN)/colcon build --symlink-install && ../$(BIN)/colcon test && ../$(BIN)/colcon test-result --verbose
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -1,0 +1,289 @@
+"""Adaptive embedded Runge-Kutta stepper with event location, compiled with the model.
+
+In the spirit of ``scipy.integrate._ivp``: one explicit pair (tableau in :mod:`.tableaus`),
+a mixed error test, the elementary step-size law, dense output, and events located on the
+interpolant. It differs from ``solve_ivp`` where the bench needs it:
+
+* it *advances to a requested time* and returns, keeping the step size, so the ROS node can
+  step it sample by sample (zero-order-hold inputs) at no extra cost;
+* it returns at the first event (a crossing of an event function from > 0 to <= 0) with the
+  state at the event time, so the caller can switch the contact mode and continue;
+* it writes the state on a fixed output grid from the interpolant (no step-size cap).
+
+Error control. For the step from y0 to y1 with error estimate err = h sum_i e_i k_i::
+
+    norm = sqrt(mean((err_i / (atol_i + rtol * max(|y0_i|, |y1_i|)))^2))
+
+the step is accepted when norm <= 1, and the next step is
+h * min(5, max(0.2, 0.9 * norm^(-1/(q+1)))) with q the order of the error estimator (no
+growth right after a rejection). ``atol_i = rtol * scale_i`` with per-component scales, so a
+single knob (rtol) tightens everything: that is what the convergence tests turn.
+
+Status codes returned: see ``STATUS_*``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..model import layout as L
+from ..model.rhs import WORK_SIZE, derivative, event_values
+
+STATUS_REACHED = 0       # t == t_end
+STATUS_EVENT = 1         # stopped at an event; event index returned
+STATUS_OUTPUT_FULL = 2   # output buffer full; call again to continue
+STATUS_STEP_UNDERFLOW = 3
+STATUS_NONFINITE = 4
+STATUS_MAX_STEPS = 5
+STATUS_TEXT = {
+    STATUS_REACHED: "reached the requested time",
+    STATUS_EVENT: "event",
+    STATUS_OUTPUT_FULL: "output buffer full",
+    STATUS_STEP_UNDERFLOW: "step size underflow",
+    STATUS_NONFINITE: "non-finite state or derivative",
+    STATUS_MAX_STEPS: "step limit reached",
+}
+
+# stats counters
+STAT_RHS = 0
+STAT_ACCEPTED = 1
+STAT_REJECTED = 2
+STAT_EVENTS = 3
+N_STATS = 4
+
+SAFETY = 0.9
+MIN_FACTOR = 0.2
+MAX_FACTOR = 5.0
+
+
+@njit(cache=True)
+def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
+    """State at t0 + theta*h from the step's stages (Shampine) or cubic Hermite (BS3)."""
+    n = y0.shape[0]
+    if hermite:
+        t2 = theta * theta
+        t3 = t2 * theta
+        h00 = 2 * t3 - 3 * t2 + 1
+        h10 = t3 - 2 * t2 + theta
+        h01 = -2 * t3 + 3 * t2
+        h11 = t3 - t2
+        last = n_stages - 1   # FSAL stage = f(t1, y1)
+        for i in range(n):
+            out[i] = h00 * y0[i] + h01 * y1[i] + h * (h10 * k[0, i] + h11 * k[last, i])
+    else:
+        t2 = theta * theta
+        t3 = t2 * theta
+        t4 = t3 * theta
+        for i in range(n):
+            acc = 0.0
+            for s in range(n_stages):
+                w = dense[s, 0] * theta + dense[s, 1] * t2 + dense[s, 2] * t3 + dense[s, 3] * t4
+                acc += w * k[s, i]
+            out[i] = y0[i] + h * acc
+
+
+@njit(cache=True)
+def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytmp, ftmp, aux, g,
+              work, stats, which):
+    _dense(theta, h, y0, y1, k, n_stages, dense, hermite, ytmp)
+    derivative(t0 + theta * h, ytmp, p, u, mode, ftmp, aux, work)
+    stats[STAT_RHS] += 1
+    event_values(ytmp, p, mode, aux, g)
+    return g[which]
+
+
+@njit(cache=True)
+def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stages, err_order,
+              hermite, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
+              stats, max_steps):
+    """Advance y (in place) from t towards t_end. Returns (status, t, h, event, out_n, out_next).
+
+    ``f0``/``aux0`` hold f(t, y) and its outputs when ``fsal_valid`` (else recomputed).
+    Output rows (``out_t[i]``, ``out_y[i]``) are written at ``out_next``, ``out_next + out_dt``, ...
+    inside (t, t_end] while ``out_n < len(out_t)``; ``out_dt <= 0`` disables output.
+    """
+    n = y.shape[0]
+    k = np.empty((n_stages, n))
+    ystage = np.empty(n)
+    ynew = np.empty(n)
+    fnew = np.empty(n)
+    auxnew = np.empty(aux0.shape[0])
+    ytmp = np.empty(n)
+    ftmp = np.empty(n)
+    auxtmp = np.empty(aux0.shape[0])
+    g0 = np.empty(L.N_EVENT)
+    g1 = np.empty(L.N_EVENT)
+    gtmp = np.empty(L.N_EVENT)
+    work = np.zeros(WORK_SIZE)
+    out_cap = out_t.shape[0]
+
+    if not fsal_valid:
+        derivative(t, y, p, u, mode, f0, aux0, work)
+        stats[STAT_RHS] += 1
+    event_values(y, p, mode, aux0, g0)
+
+    rejected_last = False
+    steps = 0
+    while t < t_end:
+        if out_dt > 0.0 and out_n >= out_cap and out_next <= t_end:
+            return STATUS_OUTPUT_FULL, t, h, -1, out_n, out_next
+        if steps >= max_steps:
+            return STATUS_MAX_STEPS, t, h, -1, out_n, out_next
+        h_min = 16.0 * np.finfo(np.float64).eps * max(abs(t), 1e-3)
+        if h > h_max:
+            h = h_max
+        remaining = t_end - t
+        last = False
+        h_natural = h
+        if h >= remaining:
+            h = remaining
+            last = True
+        if h < h_min and not last:
+            return STATUS_STEP_UNDERFLOW, t, h, -1, out_n, out_next
+
+        # stages
+        for i in range(n):
+            k[0, i] = f0[i]
+        for s in range(1, n_stages):
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += a[s, j] * k[j, i]
+                ystage[i] = y[i] + h * acc
+            if s == n_stages - 1:
+                # FSAL: the last stage is evaluated at the propagated solution
+                for i in range(n):
+                    ynew[i] = ystage[i]
+                derivative(t + h, ynew, p, u, mode, fnew, auxnew, work)
+                for i in range(n):
+                    k[s, i] = fnew[i]
+            else:
+                derivative(t + c[s] * h, ystage, p, u, mode, ftmp, auxtmp, work)
+                for i in range(n):
+                    k[s, i] = ftmp[i]
+        stats[STAT_RHS] += n_stages - 1
+
+        # error estimate
+        acc_norm = 0.0
+        finite = True
+        for i in range(n):
+            err = 0.0
+            for s in range(n_stages):
+                err += e[s] * k[s, i]
+            err *= h
+            scale = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+            r = err / scale
+            acc_norm += r * r
+            if not math.isfinite(ynew[i]):
+                finite = False
+        norm = math.sqrt(acc_norm / n)
+        if not finite or not math.isfinite(norm):
+            if h <= h_min:
+                return STATUS_NONFINITE, t, h, -1, out_n, out_next
+            h *= MIN_FACTOR
+            stats[STAT_REJECTED] += 1
+            rejected_last = True
+            steps += 1
+            continue
+        if norm > 1.0:
+            h *= max(MIN_FACTOR, SAFETY * norm ** (-1.0 / (err_order + 1)))
+            stats[STAT_REJECTED] += 1
+            rejected_last = True
+            steps += 1
+            continue
+
+        # accepted: look for events in (t, t + h]
+        stats[STAT_ACCEPTED] += 1
+        steps += 1
+        event_values(ynew, p, mode, auxnew, g1)
+        first = -1
+        theta_event = 2.0
+        for ev in range(L.N_EVENT):
+            if g0[ev] > 0.0 and g1[ev] <= 0.0:
+                # Illinois false position on theta in (lo, hi]
+                lo = 0.0
+                hi = 1.0
+                glo = g0[ev]
+                ghi = g1[ev]
+                side = 0
+                for _ in range(60):
+                    theta = (lo * ghi - hi * glo) / (ghi - glo)
+                    if not (lo < theta < hi):
+                        theta = 0.5 * (lo + hi)
+                    gm = _event_at(theta, t, h, y, ynew, k, n_stages, dense, hermite, p, u, mode,
+                                   ytmp, ftmp, auxtmp, gtmp, work, stats, ev)
+                    if gm > 0.0:
+                        lo = theta
+                        glo = gm
+                        if side == -1:
+                            ghi *= 0.5
+                        side = -1
+                    else:
+                        hi = theta
+                        ghi = gm
+                        if side == 1:
+                            glo *= 0.5
+                        side = 1
+                    if (hi - lo) * h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), 1e-3) or (hi - lo) < 1e-12:
+                        break
+                if hi < theta_event:
+                    theta_event = hi
+                    first = ev
+
+        t_stop = t + h if first < 0 else t + theta_event * h
+        # outputs on the grid inside (t, t_stop]
+        if out_dt > 0.0:
+            while out_next <= t_stop and out_n < out_cap:
+                theta = (out_next - t) / h
+                _dense(theta, h, y, ynew, k, n_stages, dense, hermite, ytmp)
+                out_t[out_n] = out_next
+                for i in range(n):
+                    out_y[out_n, i] = ytmp[i]
+                out_n += 1
+                out_next += out_dt
+
+        if first >= 0:
+            _dense(theta_event, h, y, ynew, k, n_stages, dense, hermite, ytmp)
+            for i in range(n):
+                y[i] = ytmp[i]
+            stats[STAT_EVENTS] += 1
+            return STATUS_EVENT, t_stop, h, first, out_n, out_next
+
+        for i in range(n):
+            y[i] = ynew[i]
+            f0[i] = fnew[i]
+        for i in range(aux0.shape[0]):
+            aux0[i] = auxnew[i]
+        for ev in range(L.N_EVENT):
+            g0[ev] = g1[ev]
+        t = t_end if last else t + h
+
+        factor = MAX_FACTOR if norm == 0.0 else min(MAX_FACTOR, SAFETY * norm ** (-1.0 / (err_order + 1)))
+        if rejected_last:
+            factor = min(1.0, factor)
+        rejected_last = False
+        if not last:
+            h *= factor
+        else:
+            # a step cut short to land on t_end says nothing against the step size before it
+            h = max(h_natural, h * factor)
+    return STATUS_REACHED, t, h, -1, out_n, out_next
+
+
+@njit(cache=True)
+def evaluate(t, y, p, u, mode, dydt, aux):
+    """One call of the model at (t, y): fills dydt and aux (for outputs and tests)."""
+    work = np.zeros(WORK_SIZE)
+    derivative(t, y, p, u, mode, dydt, aux, work)
+
+
+@njit(cache=True)
+def evaluate_batch(ts, ys, p, u, modes, auxs):
+    """Auxiliary outputs for many states (rows of ys), each with its contact modes."""
+    n = ys.shape[1]
+    dydt = np.empty(n)
+    work = np.zeros(WORK_SIZE)
+    for r in range(ys.shape[0]):
+        derivative(ts[r], ys[r], p, u, modes[r], dydt, auxs[r], work)
