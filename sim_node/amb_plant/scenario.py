@@ -73,6 +73,7 @@ class DropResult:
     steps_accepted: int
     steps_rejected: int
     levitation_wall_s: float
+    t_end: float = 0.0
     params: object = field(repr=False, default=None)
 
 
@@ -139,4 +140,4 @@ def run_drop(params, catcher="ddcb", seed=0, after_drop=0.5, rtol=None, method=N
     modes = np.concatenate(recorder.mode_chunks) if recorder.mode_chunks else np.zeros((0, 2))
     truth = truth_rows(params, t, y, aux, modes)
     return DropResult(catcher, seed, t_cut, t, truth, list(plant.events), wall, int(d[0]), int(d[1]),
-                      int(d[2]), levitation_wall, params)
+                      int(d[2]), levitation_wall, plant.t, params)

@@ -52,7 +52,8 @@ def ball_load(approach, compliance_inner, compliance_outer, centrifugal, free_ap
     Newton's method in w = Q_i^(2/3), where the equation reads
     f(w) = c_i w + c_o (w^1.5 + F_c)^(2/3) - delta = 0 (exactly linear for F_c = 0). f is convex
     and increasing, and w0 = delta / (c_i + c_o) has f(w0) >= 0: the iterates fall monotonically
-    to the root, in one step when F_c = 0 and two or three otherwise.
+    to the root, in one step when F_c = 0 and two or three otherwise (stopping at a relative
+    step of 1e-10, far below the integrator's tolerances; the tests compare with bisection).
     """
     if approach <= free_approach:
         return 0.0
@@ -68,7 +69,7 @@ def ball_load(approach, compliance_inner, compliance_outer, centrifugal, free_ap
         df = ci + co * sw / r
         step = f / df
         w -= step
-        if step <= 1e-13 * w:
+        if step <= 1e-10 * w:
             break
     if w <= 0.0:
         return 0.0

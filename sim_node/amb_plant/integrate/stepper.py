@@ -16,7 +16,8 @@ Error control. For the step from y0 to y1 with error estimate err = h sum_i e_i 
 
 the step is accepted when norm <= 1, and the next step is
 h * min(5, max(0.2, 0.9 * norm^(-1/(q+1)))) with q the order of the error estimator (no
-growth right after a rejection). ``atol_i = rtol * scale_i`` with per-component scales, so a
+growth right after a rejection). (A PI law, as in Hairer's DOPRI5, was measured here: it
+halves the rejections but takes more steps on this contact-stiff problem, so it is not used.) ``atol_i = rtol * scale_i`` with per-component scales, so a
 single knob (rtol) tightens everything: that is what the convergence tests turn.
 
 Status codes returned: see ``STATUS_*``.

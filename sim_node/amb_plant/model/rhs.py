@@ -38,24 +38,38 @@ def _layer_forces(rel_x, rel_y, cage_angle, balls, clearance, c_in, c_out, centr
     """Sum of inner-race ball loads of one bearing row: returns (F_x, F_y, loaded, max_load).
 
     Ball j sits at psi_j = cage_angle + 2 pi j / Z. Its approach (eq. 19) is
-    (relative displacement of inner w.r.t. outer race) . (cos psi, sin psi) - radial clearance.
-    The returned force is that of the balls on the *outer* race, i.e. minus that on the inner.
+    (relative displacement of inner w.r.t. outer race) . (cos psi, sin psi) - radial clearance
+    = r cos(psi - phi) - c_r, with (r, phi) the polar form of the relative displacement. Only balls
+    with r cos(psi - phi) - c_r > delta_free (the approach the centrifugal load alone takes up)
+    touch the inner race, i.e. |psi - phi| < beta = acos((c_r + delta_free) / r): the loop visits
+    exactly those (every other ball carries nothing), which keeps the cost per row at the loaded
+    balls. The returned force is that of the balls on the *outer* race (minus that on the inner).
     """
     fx = 0.0
     fy = 0.0
     loaded = 0
     qmax = 0.0
-    free = c_out * np.cbrt(centrifugal) ** 2 if centrifugal > 0.0 else 0.0
+    if centrifugal > 0.0:
+        cb = np.cbrt(centrifugal)
+        free = c_out * cb * cb
+    else:
+        free = 0.0
+    r = math.sqrt(rel_x * rel_x + rel_y * rel_y)
+    threshold = clearance + free
+    if r <= threshold:
+        return fx, fy, loaded, qmax
     n = int(balls)
     dpsi = _TWO_PI / n
-    # rotate (cos psi, sin psi) incrementally: one sin/cos per row instead of per ball
-    c0 = math.cos(cage_angle)
-    s0 = math.sin(cage_angle)
+    phi = math.atan2(rel_y, rel_x)
+    beta = math.acos(threshold / r)
+    j0 = math.ceil((phi - beta - cage_angle) / dpsi)
+    j1 = math.floor((phi + beta - cage_angle) / dpsi)
+    psi = cage_angle + j0 * dpsi
+    c = math.cos(psi)
+    s = math.sin(psi)
     cd = math.cos(dpsi)
     sd = math.sin(dpsi)
-    c = c0
-    s = s0
-    for _ in range(n):
+    for _ in range(j1 - j0 + 1):
         approach = rel_x * c + rel_y * s - clearance
         if approach > free:
             q = ball_load(approach, c_in, c_out, centrifugal, free)

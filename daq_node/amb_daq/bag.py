@@ -1,0 +1,335 @@
+"""rosbag2-layout MCAP bags, written with the low-level ``mcap`` writer (ROS-free).
+
+A bag is a directory ``<run>/`` holding ``<run>_0.mcap`` and ``metadata.yaml`` exactly as
+``ros2 bag record -s mcap`` (Jazzy, metadata version 9) leaves them, so ``ros2 bag info/play``,
+rosbags and Foxglove open it:
+
+- MCAP profile ``ros2``; one schema per type, ``pkg/msg/Type`` with encoding ``ros2msg`` and the
+  full concatenated definition (rosbags' Jazzy typestore generates it, with its RIHS01 hash);
+- channels with message encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML list of
+  QoS mappings, every key present) and ``topic_type_hash``;
+- messages are CDR bytes (serialized by rclpy or rosbags, never here), log and publish time in
+  sim time (ns);
+- chunked, zstd-compressed; a chunk is closed after ``chunk_duration`` of sim time (or
+  ``chunk_wall_time`` of wall time, or ``chunk_size`` bytes) and flushed to the OS, so a killed
+  recorder loses at most the chunk in memory (``amb-bag-repair`` rebuilds the rest);
+- a metadata record ``amb_bench`` (run information, written first) and, on close, the
+  ``rosbag2`` record with ``serialized_metadata``; then ``metadata.yaml``.
+
+:class:`BagWriter` writes synchronously; :class:`BagRecorder` puts a bounded queue and a writer
+thread in front of it (counting messages it had to drop) and turns a write error (disk full,
+file-size limit) into a stopped recording whose data on disk is salvaged into a readable bag.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import yaml
+from mcap.writer import CompressionType, Writer
+
+ROS_DISTRO = "jazzy"
+METADATA_VERSION = 9
+INFINITE = {"sec": 9223372036, "nsec": 854775807}   # RMW_DURATION_INFINITE as recorded by rosbag2
+AMB_METADATA = "amb_bench"
+
+
+def qos_profile(reliability="reliable", durability="volatile", history="keep_last", depth=10):
+    """One offered QoS profile as rosbag2 (metadata v9) writes it: every key present."""
+    return {
+        "history": history,
+        "depth": int(depth),
+        "reliability": reliability,
+        "durability": durability,
+        "deadline": dict(INFINITE),
+        "lifespan": dict(INFINITE),
+        "liveliness": "automatic",
+        "liveliness_lease_duration": dict(INFINITE),
+        "avoid_ros_namespace_conventions": False,
+    }
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@lru_cache(maxsize=None)
+def message_definition(msgtype: str) -> tuple[str, str]:
+    """(full concatenated ros2msg definition, RIHS01 type hash) of ``pkg/msg/Type``."""
+    ts = typestore()
+    text, _ = ts.generate_msgdef(msgtype, ros_version=2)
+    return text, ts.hash_rihs01(msgtype)
+
+
+def dump_yaml(data) -> str:
+    return yaml.safe_dump(data, default_flow_style=False, sort_keys=False, width=1 << 16)
+
+
+@dataclass
+class TopicInfo:
+    name: str
+    msgtype: str
+    qos: list
+    type_hash: str
+    channel_id: int
+    count: int = 0
+
+
+def bag_metadata(name: str, topics: list[TopicInfo], start_ns: int, end_ns: int,
+                 custom_data: dict | None) -> dict:
+    """The rosbag2_bagfile_information mapping (metadata.yaml v9) of a one-file MCAP bag."""
+    count = sum(t.count for t in topics)
+    if count == 0:
+        start_ns = end_ns = 0
+    duration = max(0, end_ns - start_ns)
+    fname = f"{name}_0.mcap"
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": int(duration)},
+        "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
+        "message_count": int(count),
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.name, "type": t.msgtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": t.qos, "type_description_hash": t.type_hash},
+             "message_count": int(t.count)}
+            for t in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [fname],
+        "files": [{"path": fname, "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
+                   "duration": {"nanoseconds": int(duration)}, "message_count": int(count)}],
+        "custom_data": {str(k): str(v) for k, v in (custom_data or {}).items()},
+        "ros_distro": ROS_DISTRO,
+    }
+
+
+def write_metadata_yaml(bag_dir: Path, info: dict) -> None:
+    """metadata.yaml, atomically (write a temporary file, then rename)."""
+    path = Path(bag_dir) / "metadata.yaml"
+    tmp = path.with_suffix(".yaml.tmp")
+    tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}))
+    os.replace(tmp, path)
+
+
+class BagError(RuntimeError):
+    """A bag cannot be created or written."""
+
+
+class BagWriter:
+    """Synchronous writer of one rosbag2-layout MCAP bag in ``bag_dir`` (created, must not exist).
+
+    Times are integers in ns (sim time). ``custom_data`` (str -> str) goes into metadata.yaml
+    and the ``amb_bench`` metadata record.
+    """
+
+    def __init__(self, bag_dir, chunk_duration=0.2, chunk_wall_time=1.0, chunk_size=4 << 20,
+                 compression="zstd", custom_data=None):
+        self.dir = Path(bag_dir)
+        self.name = self.dir.name
+        try:
+            self.dir.mkdir(parents=True, exist_ok=False)
+        except FileExistsError:
+            raise BagError(f"bag directory {self.dir} already exists") from None
+        except OSError as exc:
+            raise BagError(f"cannot create bag directory {self.dir}: {exc.strerror}") from None
+        self.path = self.dir / f"{self.name}_0.mcap"
+        try:
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise BagError(f"cannot create {self.path}: {exc.strerror}") from None
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+        if compression not in comp:
+            raise BagError(f"compression = {compression!r} is not accepted: choose zstd, lz4 or none")
+        self._writer = Writer(self._file, chunk_size=int(chunk_size), compression=comp[compression])
+        self._writer.start(profile="ros2", library="amb_daq (mcap python writer)")
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        self._writer.add_metadata(AMB_METADATA, dict(self.custom_data))
+        self._file.flush()
+        self.topics: dict[str, TopicInfo] = {}
+        self._schemas: dict[str, int] = {}
+        self.chunk_duration_ns = int(chunk_duration * 1e9)
+        self.chunk_wall_time = float(chunk_wall_time)
+        self._chunk_t0 = None
+        self._chunk_wall0 = time.monotonic()
+        self.start_ns = None
+        self.end_ns = None
+        self.message_count = 0
+        self.bytes_flushed = self._file.tell()
+        self.closed = False
+
+    # ---------------------------------------------------------------------------------------
+    def add_topic(self, topic: str, msgtype: str, qos=None) -> TopicInfo:
+        if topic in self.topics:
+            return self.topics[topic]
+        text, rihs = message_definition(msgtype)
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._writer.register_schema(msgtype, "ros2msg", text.encode())
+        qos = list(qos) if qos else [qos_profile()]
+        meta = {"offered_qos_profiles": dump_yaml(qos).strip(), "topic_type_hash": rihs}
+        cid = self._writer.register_channel(topic, "cdr", self._schemas[msgtype], meta)
+        info = TopicInfo(topic, msgtype, qos, rihs, cid)
+        self.topics[topic] = info
+        return info
+
+    def write(self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: int | None = None):
+        info = self.topics[topic]
+        log_time_ns = int(log_time_ns)
+        if self._chunk_t0 is None:
+            self._chunk_t0 = log_time_ns
+        elif (log_time_ns - self._chunk_t0 >= self.chunk_duration_ns
+              or time.monotonic() - self._chunk_wall0 >= self.chunk_wall_time):
+            self.flush()
+            self._chunk_t0 = log_time_ns
+        self._writer.add_message(info.channel_id, log_time_ns, data,
+                                 log_time_ns if publish_time_ns is None else int(publish_time_ns),
+                                 sequence=info.count)
+        info.count += 1
+        self.message_count += 1
+        if self.start_ns is None or log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        if self.end_ns is None or log_time_ns > self.end_ns:
+            self.end_ns = log_time_ns
+
+    def flush(self):
+        """Close the open chunk and hand everything to the OS (survives a killed process)."""
+        self._writer.flush()
+        self.bytes_flushed = self._file.tell()
+        self._chunk_wall0 = time.monotonic()
+
+    def info(self) -> dict:
+        return bag_metadata(self.name, list(self.topics.values()), self.start_ns or 0,
+                            self.end_ns or 0, self.custom_data)
+
+    def close(self) -> dict:
+        """Finish the MCAP (rosbag2 record, summary, footer) and write metadata.yaml."""
+        if self.closed:
+            return self.info()
+        info = self.info()
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
+        self._writer.finish()
+        self._file.close()
+        self.closed = True
+        write_metadata_yaml(self.dir, info)
+        return info
+
+    def abandon(self):
+        """Drop the file handle without finishing (after a write error); the buffered tail is
+        discarded, what was flushed stays on disk for :func:`amb_daq.repair.repair_bag`."""
+        self.closed = True
+        try:
+            fd = self._file.fileno()
+            os.close(fd)
+        except OSError:
+            pass
+        try:
+            self._file.close()
+        except (OSError, ValueError):
+            pass
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass
+class RecorderStatus:
+    state: str = "idle"           # idle | recording | closed | failed
+    bag: str = ""
+    written: int = 0
+    lost: int = 0
+    error: str = ""
+    salvaged: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+class BagRecorder:
+    """A :class:`BagWriter` behind a bounded queue and a writer thread.
+
+    :meth:`write` never blocks: a full queue drops the message and counts it in ``lost``. A write
+    error (e.g. ENOSPC, EFBIG) stops the recording: state ``failed``, ``error`` says why, the data
+    that reached the disk is salvaged in place (:func:`amb_daq.repair.repair_bag`) so the bag is
+    readable; later writes are refused (counted as lost) and the caller keeps running.
+    """
+
+    def __init__(self, bag_dir, queue_size=20000, on_error=None, **writer_kwargs):
+        self.status = RecorderStatus()
+        self._writer = BagWriter(bag_dir, **writer_kwargs)   # BagError propagates
+        self.status.state = "recording"
+        self.status.bag = str(self._writer.dir)
+        self._queue: queue.Queue = queue.Queue(maxsize=int(queue_size))
+        self._on_error = on_error
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
+        self._thread.start()
+
+    @property
+    def bag_dir(self) -> Path:
+        return self._writer.dir
+
+    def add_topic(self, topic, msgtype, qos=None):
+        with self._lock:
+            return self._writer.add_topic(topic, msgtype, qos)
+
+    def write(self, topic, log_time_ns, data, publish_time_ns=None) -> bool:
+        if self.status.state != "recording":
+            self.status.lost += 1
+            return False
+        try:
+            self._queue.put_nowait((topic, log_time_ns, data, publish_time_ns))
+            return True
+        except queue.Full:
+            self.status.lost += 1
+            return False
+
+    def _run(self):
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self.status.state != "recording":
+                self.status.lost += 1
+                continue
+            try:
+                with self._lock:
+                    self._writer.write(*item)
+                self.status.written += 1
+            except OSError as exc:
+                self._fail(exc)
+
+    def _fail(self, exc: OSError):
+        reason = {errno.ENOSPC: "disk full", errno.EFBIG: "file size limit reached",
+                  errno.EDQUOT: "disk quota exceeded"}.get(exc.errno, exc.strerror or str(exc))
+        self.status.state = "failed"
+        self.status.lost += 1
+        self.status.error = (f"recording to {self._writer.dir} stopped: {reason} "
+                             f"({exc.__class__.__name__}: {exc})")
+        self._writer.abandon()
+        try:
+            from .repair import repair_bag
+            rep = repair_bag(self._writer.dir, backup=False)
+            self.status.salvaged = (f"salvaged {rep.message_count} messages in {rep.chunks} chunks "
+                                    f"into a readable bag")
+        except Exception as err:  # noqa: BLE001 - report, never crash the node
+            self.status.salvaged = f"salvage failed ({err}); run amb-bag-repair {self._writer.dir} later"
+        if self._on_error is not None:
+            self._on_error(self.status)
+
+    def close(self, timeout=60.0) -> RecorderStatus:
+        """Drain the queue, finish the bag (metadata.yaml), stop the thread."""
+        self._queue.put(None)
+        self._thread.join(timeout)
+        if self.status.state == "recording":
+            try:
+                with self._lock:
+                    info = self._writer.close()
+                self.status.state = "closed"
+                self.status.extra = {"message_count": info["message_count"]}
+            except OSError as exc:
+                self._fail(exc)
+        return self.status

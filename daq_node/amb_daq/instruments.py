@@ -1,0 +1,427 @@
+"""The rig's instruments as small models, and the DAQ front end that samples them (ROS-free).
+
+Signal path, as on the rig (paper section 4 and 10): every instrument is an analog voltage on
+one of twelve NI-9215 channels (three boards x four simultaneously sampled channels, +-10 V,
+16 bit); the DAQ software turns the sampled volts into engineering units.
+
+- :class:`NI9215` - quantisation (16 bit over +-10 V) and clipping, optional input noise.
+- Eddy-current probes - the plant's :class:`amb_plant.sensors.EddyCurrentProbes` (the volts the
+  controller sees); :class:`ProbeConversion` is the post-processing v -> displacement per plane
+  and the rigid-rotor extrapolation to the catcher-bearing planes.
+- :class:`StripeSensor` - fiber-optic sensor over ``stripes`` stripes per turn: a 0 / high V pulse
+  from the simulated angle.
+- :class:`EdgeSpeedEstimator` - speed from the sampled pulse's rising edges the way a LabVIEW
+  loop computes it: edges are only known to the sample clock (quantisation 1/fs), every
+  1/update_rate the speed is the edge count over the last ``window`` divided by the time between
+  the first and last edge in it (at least two edges), else from the last two edges, capped by
+  the time since the last edge when an edge is overdue, 0 after ``timeout`` without an edge.
+- :class:`IRThermometer` - emissivity error, first-order lag, reading resolution and update rate,
+  analog output 0-10 V over [output_low, output_high].
+- :class:`DaqFrontEnd` - all of the above on the channel map :data:`CHANNEL_MAP`, fed with
+  truth rows (``amb_plant.truth``) and returning raw frames, displacements, speeds, temperatures.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import lfilter
+
+from amb_plant.sensors import EddyCurrentProbes
+from amb_plant.truth import COLUMN
+
+SIGMA = 5.670374419e-8  # W/(m^2 K^4), Stefan-Boltzmann (only ratios are used)
+KELVIN = 273.15
+
+#: The documented channel map: board -> (channel names ai0..ai3). Names say what is wired there.
+CHANNEL_MAP: dict[str, tuple[str, str, str, str]] = {
+    "mod1": ("probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage"),
+    "mod2": ("stripe_rotor_voltage", "stripe_left_inner_race_voltage",
+             "stripe_left_intermediate_race_voltage", "ir_left_inner_race_voltage"),
+    "mod3": ("stripe_right_inner_race_voltage", "stripe_right_intermediate_race_voltage",
+             "ir_right_inner_race_voltage", "spare_voltage"),
+}
+BOARDS = tuple(CHANNEL_MAP)
+
+#: Speed channels (JointState names) and the truth angle column each stripe sensor reads.
+SPEED_NAMES = ("rotor", "left_inner_race", "left_intermediate_race", "right_inner_race",
+               "right_intermediate_race")
+SPEED_ANGLE_COLUMN = {
+    "rotor": "rotor_angle",
+    "left_inner_race": "left_inner_race_angle",
+    "left_intermediate_race": "left_intermediate_race_angle",
+    "right_inner_race": "right_inner_race_angle",
+    "right_intermediate_race": "right_intermediate_race_angle",
+}
+TEMPERATURE_NAMES = ("left_inner_race", "right_inner_race")
+DISPLACEMENT_COLUMNS = ("t", "x1", "y1", "x2", "y2")
+
+
+def frame_label(board: str) -> str:
+    """dim[1] label of a raw frame: the columns, sample time first."""
+    return ",".join(("t",) + CHANNEL_MAP[board])
+
+
+# --------------------------------------------------------------------------------------------
+class NI9215:
+    """One NI-9215 input stage: +-``range`` V, ``bits``-bit two's-complement codes.
+
+    The code is round(v / LSB) clipped to [-2^(bits-1), 2^(bits-1) - 1], LSB = 2 range / 2^bits;
+    the volts returned are code * LSB, so an input beyond the range reads the end codes
+    (-10 V and +10 V - 1 LSB for the 16-bit, +-10 V board).
+    """
+
+    def __init__(self, range_v=10.0, bits=16, noise_rms=0.0, rng=None):
+        self.range = float(range_v)
+        self.bits = int(bits)
+        self.lsb = 2.0 * self.range / 2 ** self.bits
+        self.code_min = -(2 ** (self.bits - 1))
+        self.code_max = 2 ** (self.bits - 1) - 1
+        self.noise_rms = float(noise_rms)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+
+    @classmethod
+    def from_instruments(cls, inst, rng=None):
+        ni = inst.ni9215
+        return cls(ni.range, ni.resolution, ni.noise_rms, rng)
+
+    def codes(self, volts) -> np.ndarray:
+        v = np.asarray(volts, dtype=float)
+        if self.noise_rms > 0:
+            v = v + self.rng.normal(0.0, self.noise_rms, size=v.shape)
+        return np.clip(np.rint(v / self.lsb), self.code_min, self.code_max)
+
+    def sample(self, volts) -> np.ndarray:
+        """Quantised, clipped volts of the analog inputs ``volts``."""
+        return self.codes(volts) * self.lsb
+
+
+class ProbeConversion:
+    """The rig's post-processing of the probe volts: displacement at each probe plane (m), and
+    the journal centre at the catcher-bearing planes by rigid-rotor extrapolation.
+
+    x = v / G_s - x0 / 2 (eq. 1 inverted; the plant's probe model provides the constants).
+    Probe planes at z = -l_s (1) and +l_s (2); CB planes at z = -l_b (left) and +l_b (right).
+    """
+
+    def __init__(self, params):
+        self.probes = EddyCurrentProbes.from_params(params, sample_time=1.0)
+        self.sensor_offset = params.rotor.sensor_offset
+        self.cb_offset = params.rotor.cb_offset
+
+    def displacement(self, volts) -> np.ndarray:
+        return self.probes.displacement(volts)
+
+    def at_cb_planes(self, x1, y1, x2, y2):
+        """(x_left, y_left, x_right, y_right) of the journal at the CB planes (m)."""
+        r = self.cb_offset / self.sensor_offset
+        xm, ym = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+        dx, dy = 0.5 * (x2 - x1), 0.5 * (y2 - y1)
+        return xm - r * dx, ym - r * dy, xm + r * dx, ym + r * dy
+
+
+class StripeSensor:
+    """Fiber-optic stripe sensor: ``high`` V while a reflective stripe (``duty`` of the pitch)
+    passes, 0 V otherwise. Stripe j starts at angle 2 pi j / stripes."""
+
+    def __init__(self, stripes, duty=0.5, high=5.0):
+        self.stripes = int(stripes)
+        self.duty = float(duty)
+        self.high = float(high)
+
+    def voltage(self, angle) -> np.ndarray:
+        phase = np.mod(np.asarray(angle, dtype=float) * self.stripes / (2 * math.pi), 1.0)
+        return np.where(phase < self.duty, self.high, 0.0)
+
+
+class EdgeSpeedEstimator:
+    """Speed (rad/s) from the rising edges of a sampled stripe pulse.
+
+    Feed consecutive blocks of (sample times, sampled volts) with :meth:`feed`; it returns the
+    estimates at the update instants m / update_rate that the block completed. Quantisation:
+    an edge is seen at the first sample at or after it, so each edge time is late by [0, 1/fs)
+    and a span T between two edges is known to within 1/fs: the estimate over n edges errs by
+    at most omega_avg * (1/fs) / (T - 1/fs) (:meth:`quantisation_bound`).
+    """
+
+    def __init__(self, stripes, sample_rate, update_rate, window, timeout, threshold):
+        self.stripes = int(stripes)
+        self.fs = float(sample_rate)
+        self.update_period = 1.0 / float(update_rate)
+        self.window = float(window)
+        self.timeout = float(timeout)
+        self.threshold = float(threshold)
+        self._prev_level = None
+        self._edges: list[float] = []
+        self._next_update = None
+
+    def quantisation_bound(self, omega_avg, span):
+        """Largest error of an estimate made from edges ``span`` seconds apart."""
+        q = 1.0 / self.fs
+        return abs(omega_avg) * q / max(span - q, q)
+
+    def _estimate(self, t_u):
+        e = self._edges
+        hi = np.searchsorted(e, t_u, side="right")
+        if hi == 0:
+            return 0.0
+        last = e[hi - 1]
+        if t_u - last > self.timeout:
+            return 0.0
+        lo = np.searchsorted(e, t_u - self.window, side="right")
+        pitch = 2 * math.pi / self.stripes
+        if hi - lo >= 2:
+            w = pitch * (hi - 1 - lo) / (last - e[lo])
+            period = (last - e[lo]) / (hi - 1 - lo)
+        elif hi >= 2:
+            period = last - e[hi - 2]
+            w = pitch / period
+        else:
+            return 0.0
+        overdue = t_u - last
+        if overdue > period:           # the next edge is late: the speed is below pitch / overdue
+            w = min(w, pitch / overdue)
+        return w
+
+    def feed(self, t, volts):
+        """Process a block; returns (update times, speeds) of the updates it completed."""
+        t = np.asarray(t, dtype=float)
+        level = np.asarray(volts, dtype=float) >= self.threshold
+        if t.size == 0:
+            return np.zeros(0), np.zeros(0)
+        if self._next_update is None:
+            self._next_update = math.ceil(t[0] / self.update_period - 1e-9) * self.update_period
+            self._prev_level = bool(level[0])   # no edge at the very first sample
+        prev = np.concatenate(([self._prev_level], level[:-1]))
+        rising = np.flatnonzero(level & ~prev)
+        self._edges.extend(t[rising].tolist())
+        self._prev_level = bool(level[-1])
+        times, speeds = [], []
+        while self._next_update <= t[-1] + 1e-12:
+            tu = self._next_update
+            times.append(tu)
+            speeds.append(self._estimate(tu))
+            self._next_update = tu + self.update_period
+        # forget edges no estimate can use any more (keep two for the period fallback)
+        horizon = t[-1] - max(self.window, self.timeout)
+        cut = int(np.searchsorted(self._edges, horizon))
+        if cut > 2:
+            del self._edges[: cut - 2]
+        return np.asarray(times), np.asarray(speeds)
+
+
+class IRThermometer:
+    """Infrared thermometer on a race: emissivity, first-order lag, resolution, update rate.
+
+    Apparent temperature (grey body, total radiation, reflected background at ``ambient``):
+    eps_set (T_a^4 - T_b^4) = eps (T^4 - T_b^4) in kelvin, so the reading is exact when the
+    instrument's emissivity setting equals the surface's. The detector lags with time constant
+    ``tau`` (exact zero-order-hold discretisation at the sample clock); the reading is refreshed
+    every 1/update_rate and rounded to ``resolution``; the analog output maps
+    [output_low, output_high] degC to [0, 10] V.
+    """
+
+    def __init__(self, surface_emissivity, emissivity_setting, tau, resolution, update_rate,
+                 output_low, output_high, ambient=20.0):
+        self.eps = float(surface_emissivity)
+        self.eps_set = float(emissivity_setting)
+        self.tau = float(tau)
+        self.resolution = float(resolution)
+        self.update_period = 1.0 / float(update_rate)
+        self.low = float(output_low)
+        self.high = float(output_high)
+        self.ambient = float(ambient)
+        self._y = None           # lagged apparent temperature (degC)
+        self._held = None        # current reading (degC), held between updates
+        self._next_update = None
+
+    @classmethod
+    def from_instruments(cls, inst, ambient):
+        ir = inst.ir_thermometer
+        return cls(ir.surface_emissivity, ir.emissivity_setting, ir.time_constant, ir.resolution,
+                   ir.update_rate, ir.output_low, ir.output_high, ambient)
+
+    def apparent(self, temperature_c):
+        t4 = (np.asarray(temperature_c, dtype=float) + KELVIN) ** 4
+        b4 = (self.ambient + KELVIN) ** 4
+        return (b4 + self.eps / self.eps_set * (t4 - b4)) ** 0.25 - KELVIN
+
+    def quantise(self, reading):
+        if self.resolution <= 0:
+            return reading
+        return np.round(np.asarray(reading) / self.resolution) * self.resolution
+
+    def volts(self, reading):
+        return np.clip(10.0 * (np.asarray(reading) - self.low) / (self.high - self.low), 0.0, 10.0)
+
+    def temperature_from_volts(self, volts):
+        return self.low + np.asarray(volts, dtype=float) / 10.0 * (self.high - self.low)
+
+    def feed(self, t, temperature_c, sample_period):
+        """Block of true temperatures at sample times ``t``: returns (analog output volts per
+        sample, update times, readings at the updates)."""
+        t = np.asarray(t, dtype=float)
+        u = self.apparent(temperature_c)
+        if t.size == 0:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        if self._y is None:
+            self._y = float(u[0])
+            self._held = float(self.quantise(self._y))
+            self._next_update = math.ceil(t[0] / self.update_period - 1e-9) * self.update_period
+        if self.tau > 0:
+            a = 1.0 - math.exp(-sample_period / self.tau)
+            # y[k] = y[k-1] + a (u[k-1] - y[k-1]): the lag sees the input one sample late (ZOH)
+            uin = np.concatenate(([self._u_last if hasattr(self, "_u_last") else u[0]], u[:-1]))
+            y, zf = lfilter([a], [1.0, -(1.0 - a)], uin, zi=[(1.0 - a) * self._y])
+            self._y = float(y[-1])
+        else:
+            y = u
+            self._y = float(u[-1])
+        self._u_last = float(u[-1])
+        out = np.empty_like(y)
+        times, readings = [], []
+        start = 0
+        while self._next_update <= t[-1] + 1e-12:
+            k = int(np.searchsorted(t, self._next_update - 1e-12))
+            out[start:k] = self._held
+            self._held = float(self.quantise(y[k]))
+            times.append(self._next_update)
+            readings.append(self._held)
+            start = k
+            self._next_update += self.update_period
+        out[start:] = self._held
+        return self.volts(out), np.asarray(times), np.asarray(readings)
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass
+class DaqOutput:
+    """What one call of :meth:`DaqFrontEnd.process` produced (all in sim time)."""
+
+    frames: dict = field(default_factory=dict)     # board -> (n, 5) [t, ai0..ai3] quantised V
+    displacement: np.ndarray | None = None          # (n, 5) [t, x1, y1, x2, y2] m
+    speed_times: np.ndarray | None = None           # (m,)
+    speeds: np.ndarray | None = None                # (m, 5) rad/s, SPEED_NAMES order
+    temperature_times: np.ndarray | None = None     # (p,)
+    temperatures: np.ndarray | None = None          # (p, 2) degC, TEMPERATURE_NAMES order
+
+
+class DaqFrontEnd:
+    """The three NI-9215 boards with every instrument on :data:`CHANNEL_MAP`.
+
+    Feed truth rows (columns of ``amb_plant.truth.TRUTH_COLUMNS``, increasing time) with
+    :meth:`process`. The boards sample on their own clock t_k = k / fs; the analog signals are
+    reconstructed between plant samples by linear interpolation. Raw frames are emitted per
+    ``frame_period`` of sample clock (all boards share the clock, as one cDAQ chassis).
+    """
+
+    def __init__(self, params, instruments, seed=0):
+        self.params = params
+        self.inst = instruments
+        ni, st = instruments.ni9215, instruments.stripe_sensors
+        self.fs = ni.sample_rate
+        self.dt = 1.0 / self.fs
+        rng = np.random.default_rng(seed)
+        self.adc = NI9215.from_instruments(instruments, rng)
+        self.probe = ProbeConversion(params)
+        stripes = {"rotor": st.stripes_rotor, "inner_race": st.stripes_inner_race,
+                   "intermediate_race": st.stripes_intermediate_race}
+        self.stripes = {}
+        self.speed = {}
+        for name in SPEED_NAMES:
+            n = stripes["rotor" if name == "rotor" else name.split("_", 1)[1]]
+            self.stripes[name] = StripeSensor(n, st.duty_cycle, st.pulse_high)
+            self.speed[name] = EdgeSpeedEstimator(n, self.fs, st.update_rate, st.window, st.timeout,
+                                                  st.threshold)
+        self.ir = {name: IRThermometer.from_instruments(instruments, params.thermal.ambient)
+                   for name in TEMPERATURE_NAMES}
+        self.frame_samples = max(1, int(round(ni.frame_period * self.fs)))
+        self._last_row = None
+        self._next_k = None
+        self._pending = {b: [] for b in BOARDS}
+        self._pending_n = 0
+        self._columns = self._needed_columns()
+
+    def _needed_columns(self):
+        cols = ["probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage"]
+        cols += [SPEED_ANGLE_COLUMN[n] for n in SPEED_NAMES]
+        cols += [f"{n.split('_')[0]}_inner_race_temperature" for n in TEMPERATURE_NAMES]
+        return [COLUMN[c] for c in cols]
+
+    def _sample_clock(self, rows):
+        """Sample times k / fs covered by the rows (and the previous batch's last row)."""
+        t_last = rows[-1, 0]
+        if self._next_k is None:
+            self._next_k = math.ceil(rows[0, 0] * self.fs - 1e-6)
+        k_end = math.floor(t_last * self.fs + 1e-6)
+        if k_end < self._next_k:
+            return np.zeros(0, dtype=np.int64)
+        ks = np.arange(self._next_k, k_end + 1, dtype=np.int64)
+        self._next_k = k_end + 1
+        return ks
+
+    def process(self, rows) -> DaqOutput:
+        rows = np.atleast_2d(np.asarray(rows, dtype=float))
+        out = DaqOutput()
+        if rows.shape[0] == 0:
+            return out
+        src = rows if self._last_row is None else np.vstack((self._last_row, rows))
+        self._last_row = rows[-1:].copy()
+        ks = self._sample_clock(rows)
+        if ks.size == 0:
+            return out
+        t = ks / self.fs
+        sig = np.empty((t.size, len(self._columns)))
+        for j, c in enumerate(self._columns):
+            sig[:, j] = np.interp(t, src[:, 0], src[:, c])
+        probes_v = sig[:, 0:4]
+        angles = sig[:, 4:9]
+        temps = sig[:, 9:11]
+        analog = np.empty((t.size, 12))
+        analog[:, 0:4] = probes_v
+        for j, name in enumerate(SPEED_NAMES):
+            analog[:, 4 + j] = self.stripes[name].voltage(angles[:, j])
+        ir_times, ir_read = [], []
+        for j, name in enumerate(TEMPERATURE_NAMES):
+            v, ut, ur = self.ir[name].feed(t, temps[:, j], self.dt)
+            analog[:, 9 + j] = v
+            ir_times.append(ut)
+            ir_read.append(ur)
+        analog[:, 11] = 0.0
+        q = self.adc.sample(analog)
+        # engineering units from the sampled volts
+        disp = np.empty((t.size, 5))
+        disp[:, 0] = t
+        disp[:, 1:] = self.probe.displacement(q[:, 0:4])
+        out.displacement = disp
+        sp_t, sp = None, []
+        for j, name in enumerate(SPEED_NAMES):
+            ut, w = self.speed[name].feed(t, q[:, 4 + j])
+            sp_t = ut
+            sp.append(w)
+        out.speed_times = sp_t
+        out.speeds = np.column_stack(sp) if sp_t.size else np.zeros((0, len(SPEED_NAMES)))
+        out.temperature_times = ir_times[0]
+        if ir_times[0].size:
+            # the reading as the DAQ sees it: the sampled analog output converted back to degC
+            idx = np.searchsorted(t, ir_times[0] - 1e-12)
+            idx = np.clip(idx, 0, t.size - 1)
+            out.temperatures = np.column_stack([
+                self.ir[name].temperature_from_volts(q[idx, 9 + j]) for j, name in enumerate(TEMPERATURE_NAMES)])
+        else:
+            out.temperatures = np.zeros((0, 2))
+        # raw frames per frame_period
+        frames = {b: np.column_stack((t, q[:, 4 * i:4 * i + 4])) for i, b in enumerate(BOARDS)}
+        for b in BOARDS:
+            self._pending[b].append(frames[b])
+        self._pending_n += t.size
+        if self._pending_n >= self.frame_samples:
+            nfull = (self._pending_n // self.frame_samples) * self.frame_samples
+            for b in BOARDS:
+                allrows = np.vstack(self._pending[b])
+                out.frames[b] = allrows[:nfull]
+                rest = allrows[nfull:]
+                self._pending[b] = [rest] if rest.size else []
+            self._pending_n -= nfull
+        return out

@@ -1,0 +1,231 @@
+"""amb-drop: levitate at 200 Hz, cut the AMB power at the lowest orbit point, drop (in-process).
+
+    amb-drop --cb ddcb --json out/ddcb.json --save out/ddcb.npz
+    amb-drop --cb sdcb --ensemble 8            # median and range over 8 seeds, all cores
+    amb-drop --report out/REPORT.md --ensemble 8 --sensitivity   # DDCB vs SDCB vs the paper
+
+The controller is the same amb_control PID/relay the ROS controller_node runs (embedded
+placement). JSON summary keys: see :data:`SUMMARY_KEYS` (SI; null where not applicable).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import drop_summary, max_temperature_rise
+from .params import ParameterError, load_parameters
+
+SUMMARY_KEYS = (
+    "cb", "seed", "simulated_s", "peak_contact_force_left_N", "peak_journal_radius_left_m",
+    "orbit_angular_range_left_deg", "t_inner_race_spinup_s", "t_intermediate_race_spinup_s",
+    "intermediate_to_inner_speed_ratio", "rub_heat_left_J_0p2s", "bearing_heat_left_J_0p2s",
+    "rotor_speed_end_hz", "wall_s", "rhs_evals", "steps_accepted", "steps_rejected",
+)
+
+
+def summarise(result) -> dict:
+    """The JSON summary of one :class:`~amb_plant.scenario.DropResult`, keys SUMMARY_KEYS."""
+    t_rel = result.t - result.t_cut
+    physics = drop_summary(t_rel, result.truth, result.params, result.catcher)
+    out = {
+        "cb": result.catcher,
+        "seed": result.seed,
+        "simulated_s": float(result.t_end - result.t_cut),
+        **physics,
+        "wall_s": result.wall_s,
+        "rhs_evals": result.rhs_evals,
+        "steps_accepted": result.steps_accepted,
+        "steps_rejected": result.steps_rejected,
+    }
+    assert tuple(out) == SUMMARY_KEYS, tuple(out)
+    return out
+
+
+def run_one(params, catcher, seed, after_drop, rtol=None, method=None, progress=None):
+    from .scenario import run_drop
+    return run_drop(params, catcher, seed=seed, after_drop=after_drop, rtol=rtol, method=method,
+                    progress=progress)
+
+
+def _worker(args):
+    params_file, overrides, catcher, seed, after_drop, rtol, method = args
+    params = load_parameters(params_file, overrides)
+    result = run_one(params, catcher, seed, after_drop, rtol, method)
+    summary = summarise(result)
+    summary["_max_temperature_rise_K"] = max_temperature_rise(result.truth[result.t >= result.t_cut], params)
+    return summary
+
+
+def run_ensemble(params_file, overrides, catcher, seeds, after_drop, rtol=None, method=None,
+                 processes=None, progress=True, label=""):
+    """Summaries of one drop per seed, computed on ``processes`` cores (default: all)."""
+    jobs = [(params_file, overrides, catcher, s, after_drop, rtol, method) for s in seeds]
+    processes = processes or os.cpu_count() or 1
+    out = []
+    bar = _progress_bar(len(jobs), f"{label or catcher} ensemble", progress)
+    if processes == 1:
+        for j in jobs:
+            out.append(_worker(j))
+            bar(1)
+    else:
+        with mp.get_context("spawn").Pool(processes) as pool:
+            for s in pool.imap(_worker, jobs):
+                out.append(s)
+                bar(1)
+    bar(0, done=True)
+    return out
+
+
+def ensemble_statistics(summaries):
+    """{key: {"median", "min", "max"}} over the numeric keys of the summaries (None skipped)."""
+    stats = {}
+    for key in summaries[0]:
+        vals = [s[key] for s in summaries if isinstance(s[key], (int, float)) and s[key] is not None
+                and not isinstance(s[key], bool)]
+        if key in ("seed",) or not vals:
+            continue
+        stats[key] = {"median": float(np.median(vals)), "min": float(np.min(vals)),
+                      "max": float(np.max(vals)), "n": len(vals)}
+    return stats
+
+
+def _progress_bar(total, text, enabled):
+    """A minimal progress display on stderr (tqdm when it is there and we are on a terminal)."""
+    if not enabled:
+        return lambda n, done=False: None
+    try:
+        from tqdm import tqdm
+        bar = tqdm(total=total, desc=text, file=sys.stderr, leave=True)
+
+        def update(n, done=False):
+            if done:
+                bar.close()
+            else:
+                bar.update(n)
+        return update
+    except ImportError:      # pragma: no cover - tqdm is pinned in requirements
+        count = [0]
+
+        def update(n, done=False):
+            count[0] += n
+            print(f"\r{text}: {count[0]}/{total}", end="\n" if done else "", file=sys.stderr)
+        return update
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o))
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="amb-drop", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cb", choices=("ddcb", "sdcb"), default="ddcb", help="catcher bearing type")
+    ap.add_argument("--after-drop", type=float, default=0.5, metavar="SECONDS",
+                    help="simulated time after the power cut (default 0.5 s)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="seeds what the paper leaves open: cage angles and the drop phase")
+    ap.add_argument("--params", type=Path, default=None, help="parameter YAML (default: the paper's)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override one parameter, e.g. --set contact.mu_dynamic=0.05 (repeatable)")
+    ap.add_argument("--rtol", type=float, default=None, help="integrator relative tolerance")
+    ap.add_argument("--method", choices=("DOPRI5", "BS3"), default=None, help="Runge-Kutta pair")
+    ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the JSON summary")
+    ap.add_argument("--save", type=Path, default=None, metavar="PATH", help="write time histories (npz)")
+    ap.add_argument("--ensemble", type=int, default=0, metavar="N",
+                    help="run seeds seed..seed+N-1 on all cores; report median and range")
+    ap.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+    ap.add_argument("--report", type=Path, default=None, metavar="PATH",
+                    help="with --ensemble: Markdown report, DDCB beside SDCB beside the paper")
+    ap.add_argument("--sensitivity", action="store_true",
+                    help="with --report: add ensembles over the named assumptions (MODEL.md 9)")
+    ap.add_argument("--quiet", action="store_true", help="no progress display")
+    return ap
+
+
+def _parse_overrides(items):
+    import yaml
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r}: expected KEY=VALUE")
+        key, value = item.split("=", 1)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if not (0.0 < args.after_drop <= 10.0):
+        print(f"amb-drop: --after-drop = {args.after_drop!r} is out of range: accepted (0, 10] s",
+              file=sys.stderr)
+        return 2
+    try:
+        overrides = _parse_overrides(args.set)
+        params = load_parameters(args.params, overrides)
+    except ParameterError as exc:
+        print(f"amb-drop: {exc}", file=sys.stderr)
+        return 2
+    if args.ensemble > 0:
+        from .report import write_report
+        seeds = range(args.seed, args.seed + args.ensemble)
+        if args.report:
+            write_report(args.report, args.params, overrides, seeds, args.after_drop, args.rtol,
+                         args.method, args.processes, sensitivity=args.sensitivity,
+                         progress=not args.quiet)
+            print(f"amb-drop: report written to {args.report}")
+            return 0
+        summaries = run_ensemble(args.params, overrides, args.cb, seeds, args.after_drop, args.rtol,
+                                 args.method, args.processes, progress=not args.quiet)
+        for s in summaries:
+            s.pop("_max_temperature_rise_K", None)
+        out = {"cb": args.cb, "seeds": list(seeds), "statistics": ensemble_statistics(summaries),
+               "runs": summaries}
+        text = json.dumps(out, indent=2, default=_json_default)
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(text)
+        print(text)
+        return 0
+
+    bar = _progress_bar(100, f"{args.cb} drop", not args.quiet)
+    last = [0]
+
+    def progress(fraction, text):
+        pct = int(fraction * 100)
+        if pct > last[0]:
+            bar(pct - last[0])
+            last[0] = pct
+
+    t0 = time.perf_counter()
+    result = run_one(params, args.cb, args.seed, args.after_drop, args.rtol, args.method, progress)
+    bar(0, done=True)
+    summary = summarise(result)
+    text = json.dumps(summary, indent=2, default=_json_default)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    if args.save:
+        from .truth import TRUTH_COLUMNS
+        args.save.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(args.save, t=result.t, t_cut=result.t_cut, truth=result.truth,
+                            columns=np.array(TRUTH_COLUMNS),
+                            events=np.array([(e.t, e.kind, e.cb) for e in result.events], dtype=object))
+    print(text)
+    print(f"amb-drop: {summary['simulated_s']:.3f} s simulated in {result.wall_s:.2f} s wall "
+          f"({summary['simulated_s'] / max(result.wall_s, 1e-9):.2f} simulated s per wall s; "
+          f"levitation {result.levitation_wall_s:.2f} s, total {time.perf_counter() - t0:.2f} s)",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""The controller as one ROS-free object, run by both placements.
+
+* hardware-in-the-loop: ``controller_node`` feeds it the samples it receives on
+  ``/amb/sensor_voltage`` and publishes its replies on ``/amb/control_current``;
+* embedded (the gz_ros2_control pattern): ``sim_node`` with ``controller_placement: embedded``
+  calls it in the plant's process, for fast runs and parameter sweeps.
+
+It is ``amb_control``'s discrete PID and power relay (the code ``amb_plant.scenario`` runs) plus
+what a bench controller needs around them: the fail/restore state machine and a levitation
+monitor on the probe signals. It is not thread-safe by itself: callers hold :attr:`lock`.
+"""
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from amb_control import DiscretePid, PidGains, PowerRelay
+from amb_plant.scenario import static_control_current
+
+
+@dataclass
+class LevitationCriteria:
+    """The rotor counts as levitated when, over the last ``window`` seconds of sim time, the orbit
+    radius at both probe planes stays below ``fraction`` x the catcher clearance (m) and the
+    peak radius of the two halves of the window differs by less than ``settle`` x clearance."""
+
+    clearance: float
+    fraction: float = 0.3
+    window: float = 0.02
+    settle: float = 0.05
+
+
+class LevitationMonitor:
+    """Tracks the orbit radius at the probe planes, sample by sample (constant work per sample)."""
+
+    def __init__(self, criteria: LevitationCriteria, sample_time: float):
+        self.criteria = criteria
+        self.sample_time = sample_time
+        self.reset()
+
+    def reset(self) -> None:
+        half = max(1, int(round(0.5 * self.criteria.window / self.sample_time)))
+        self._half = half
+        self._count = 0
+        self._peak = 0.0
+        self._peaks: list[float] = []       # peaks of the completed half windows (last two)
+        self.levitated = False
+        self.since: float | None = None     # sim time it became levitated
+        self.last_radius = math.nan
+
+    def update(self, t: float, disp) -> bool:
+        r = max(math.hypot(disp[0], disp[1]), math.hypot(disp[2], disp[3]))
+        self.last_radius = r
+        if r > self._peak:
+            self._peak = r
+        self._count += 1
+        if self._count >= self._half:
+            self._peaks.append(self._peak)
+            if len(self._peaks) > 2:
+                del self._peaks[0]
+            self._count = 0
+            self._peak = 0.0
+            c = self.criteria
+            ok = (len(self._peaks) == 2 and max(self._peaks) <= c.fraction * c.clearance
+                  and abs(self._peaks[0] - self._peaks[1]) <= c.settle * c.clearance)
+            if ok and not self.levitated:
+                self.since = t
+            self.levitated = ok
+            if not ok:
+                self.since = None
+        return self.levitated
+
+
+class ControllerCore:
+    """PID + amplifier + relay + levitation monitor for the four axes (x1, y1, x2, y2)."""
+
+    def __init__(self, params, sample_rate: float | None = None, immediate_cut: bool = False,
+                 criteria: LevitationCriteria | None = None, preload: bool = True, gains: PidGains | None = None):
+        self.params = params
+        self.gains = (gains or PidGains.from_params(params, sample_rate)).validated()
+        self.sample_time = self.gains.sample_time
+        self.pid = DiscretePid(self.gains)
+        self.relay = PowerRelay((params.gravity.gx, params.gravity.gy), immediate=immediate_cut)
+        self.sensitivity = params.probe.sensitivity
+        self.offset = 0.5 * params.amb.air_gap
+        self.preload = preload
+        self.static_current = static_control_current(params)
+        self.monitor = LevitationMonitor(criteria or LevitationCriteria(params.radial_clearance), self.sample_time)
+        self.lock = threading.RLock()
+        self.cut_k: int | None = None
+        self.restored_at: float | None = None
+        self.last_k: int | None = None
+        self.last_t = math.nan
+        self.reset()
+
+    # ---- state ----------------------------------------------------------------------
+    def reset(self) -> None:
+        """A new session (a plant that starts centred): PID pre-loaded, power on."""
+        self.pid.reset(self.static_current if self.preload else None)
+        self.relay.restore()
+        self.monitor.reset()
+        self.cut_k = None
+        self.last_k = None
+
+    def set_gains(self, **changes) -> None:
+        """Change PID/amplifier constants bumplessly; raises ValueError naming a bad value."""
+        self.gains = self.gains.with_changes(**changes)
+        self.pid.set_gains(self.gains)
+
+    def set_criteria(self, **changes) -> None:
+        for name, value in changes.items():
+            setattr(self.monitor.criteria, name, value)
+        self.monitor.reset()
+
+    @property
+    def state(self) -> str:
+        """'energised', 'armed' or 'cut' (the relay's internal 'cut_next' reads 'armed')."""
+        return "armed" if self.relay.state == "cut_next" else self.relay.state
+
+    # ---- one sample -----------------------------------------------------------------
+    def displacement(self, volts) -> np.ndarray:
+        """Eq. 1 inverted: probe volts -> displacement at the probe planes (m)."""
+        return np.asarray(volts, dtype=float) / self.sensitivity - self.offset
+
+    def step(self, k: int, t: float, volts) -> tuple[np.ndarray, np.ndarray]:
+        """Sample k at sim time t: probe volts -> (control currents A, power switches)."""
+        current = self.pid.update(volts)
+        disp = self.displacement(volts)
+        if self.relay.observe(t, disp):
+            self.cut_k = k
+        self.monitor.update(t, disp)
+        self.last_k = k
+        self.last_t = t
+        return current, self.relay.zeta
+
+    # ---- fail / restore -------------------------------------------------------------
+    def request_cut(self, immediate: bool | None = None) -> str:
+        """'armed' or 'already' (see :class:`amb_control.PowerRelay`)."""
+        return self.relay.request_cut(immediate)
+
+    def restore(self, t: float | None = None) -> None:
+        """Power on again with the PID pre-loaded: the rotor lifts off the catcher bearings."""
+        self.pid.reset(self.static_current if self.preload else None)
+        self.relay.restore()
+        self.monitor.reset()
+        self.cut_k = None
+        self.restored_at = self.last_t if t is None else t

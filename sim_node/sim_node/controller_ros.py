@@ -1,0 +1,191 @@
+"""ROS face of :class:`~sim_node.controller_core.ControllerCore`, shared by both placements.
+
+Declares the controller's parameters (gains changeable at run time, structural ones read-only)
+and serves ``fail`` and ``restore`` (std_srvs/srv/Trigger, relative to the node's namespace).
+``controller_node`` uses it around the hardware-in-the-loop path, ``sim_node`` around its
+embedded placement: same parameters, same services, same answers.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+from std_srvs.srv import Trigger
+
+from amb_control import PidGains
+
+from .controller_core import ControllerCore, LevitationCriteria
+from .lockstep import FAIL_SERVICE, RESTORE_SERVICE
+from .rosparams import Spec, StartupError, declare, install_set_callback
+
+#: ROS parameter -> PidGains field
+GAIN_FIELDS = {
+    "kp": "kp",
+    "ki_per_s": "ki",
+    "kd_s": "kd",
+    "tau_d_s": "tau_d",
+    "amplifier_gain_A_per_V": "amplifier_gain",
+    "setpoint_V": "setpoint",
+    "current_limit_A": "current_limit",
+}
+CRITERIA_FIELDS = {"levitated_fraction": "fraction", "levitated_window_s": "window", "levitated_settle": "settle"}
+
+
+def controller_specs(params, with_rate: bool = True) -> list[Spec]:
+    """Parameters of the controller, defaults from the physics file (the paper's values)."""
+    c = params.controller
+    specs = [
+        Spec("kp", float, c.kp, "V/V", "proportional gain Kp of G_c (eq. 3)", 0.0, 1e3),
+        Spec("ki_per_s", float, c.ki, "1/s", "integral gain Ki of G_c (eq. 3)", 0.0, 1e6),
+        Spec("kd_s", float, c.kd, "s", "derivative gain Kd of G_c (eq. 3)", 0.0, 1.0),
+        Spec("tau_d_s", float, c.tau_d, "s", "derivative filter time constant tau_d (eq. 3)", 1e-9, 1.0),
+        Spec("amplifier_gain_A_per_V", float, c.amplifier_gain, "A/V", "power amplifier gain G_a (eq. 1)",
+             1e-9, 1e3),
+        Spec("setpoint_V", float, c.setpoint, "V", "probe voltage of the centred rotor (eq. 1: 2.5 V)", -10.0, 10.0),
+        Spec("current_limit_A", float, c.current_limit, "A", "amplifier saturation |i_c| <= limit; "
+             "at most bias_current_A", 1e-9, 100.0),
+        Spec("bias_current_A", float, params.amb.bias_current, "A", "bias current I0 of the differential "
+             "coils (a control current beyond it would reverse a coil current)", 0.0, 50.0, read_only=True),
+        Spec("immediate_cut", bool, False, "", "fail cuts the power at the next sample instead of at the next "
+             "pass of the lowest orbit point (the paper's trigger)"),
+        Spec("fail_timeout_s", float, 10.0, "s, wall clock", "how long fail waits for the cut before "
+             "answering", 1e-3, 600.0),
+        Spec("restore_timeout_s", float, 60.0, "s, wall clock", "how long restore waits for levitation "
+             "before answering failure", 1e-3, 3600.0),
+        Spec("levitated_fraction", float, 0.3, "1, of the catcher clearance", "levitated: orbit radius "
+             "at both probe planes below this share of the radial clearance", 0.01, 1.0),
+        Spec("levitated_window_s", float, 0.02, "s, sim time", "levitated: window over which the orbit is "
+             "judged (two halves compared for settling)", 1e-4, 1.0),
+        Spec("levitated_settle", float, 0.05, "1, of the catcher clearance", "levitated: peak radii of the "
+             "two half windows differ by less than this share of the clearance", 1e-3, 1.0),
+        Spec("integral_preload", bool, True, "", "pre-load the PID integrator with the current that carries "
+             "the rotor's weight (at start and at restore)", read_only=True),
+    ]
+    if with_rate:
+        specs.append(Spec("sample_rate_hz", float, c.sample_rate, "Hz", "controller sample rate (the plant's "
+                          "sample rate must match); 50 kHz = tau_d/3.5", 1e3, 1e6, read_only=True))
+    return specs
+
+
+def _limit_check(values: dict, current: dict) -> str | None:
+    limit = values.get("current_limit_A", current.get("current_limit_A"))
+    bias = values.get("bias_current_A", current.get("bias_current_A"))
+    if limit is not None and bias is not None and limit > bias:
+        return (f"parameter 'current_limit_A' = {limit!r} is out of range: accepted (0, {bias:g}] A "
+                f"(bias_current_A = {bias:g} A; a larger control current would reverse a coil current)")
+    return None
+
+
+class ControllerServices:
+    """Declares the controller parameters on ``node``, builds the core, serves fail/restore."""
+
+    def __init__(self, node, params, sample_rate: float | None = None, callback_group=None):
+        self.node = node
+        specs = controller_specs(params, with_rate=sample_rate is None)
+        self.values = declare(node, specs)
+        reason = _limit_check(self.values, self.values)
+        if reason:
+            raise StartupError(reason)
+        rate = self.values.get("sample_rate_hz", sample_rate)
+        gains = replace(PidGains.from_params(params, rate), **{f: self.values[n] for n, f in GAIN_FIELDS.items()})
+        try:
+            gains = gains.validated()
+        except ValueError as exc:
+            raise StartupError(f"controller gains: {exc}") from None
+        criteria = LevitationCriteria(params.radial_clearance,
+                                      **{f: self.values[n] for n, f in CRITERIA_FIELDS.items()})
+        self.core = ControllerCore(params, immediate_cut=self.values["immediate_cut"], criteria=criteria,
+                                   preload=self.values["integral_preload"], gains=gains)
+        install_set_callback(node, specs, self._apply, lambda proposed: _limit_check(proposed, self.values))
+        self.fail_srv = node.create_service(Trigger, FAIL_SERVICE, self._on_fail, callback_group=callback_group)
+        self.restore_srv = node.create_service(Trigger, RESTORE_SERVICE, self._on_restore,
+                                               callback_group=callback_group)
+
+    # ---- parameters -------------------------------------------------------------------
+    def _apply(self, changes: dict) -> None:
+        self.values.update(changes)
+        core = self.core
+        with core.lock:
+            gains = {GAIN_FIELDS[n]: v for n, v in changes.items() if n in GAIN_FIELDS}
+            if gains:
+                core.set_gains(**gains)
+            crit = {CRITERIA_FIELDS[n]: v for n, v in changes.items() if n in CRITERIA_FIELDS}
+            if crit:
+                core.set_criteria(**crit)
+            if "immediate_cut" in changes:
+                core.relay.immediate = bool(changes["immediate_cut"])
+        self.node.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
+
+    # ---- services -----------------------------------------------------------------------
+    def _wait(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.core.lock:
+                if predicate():
+                    return True
+            time.sleep(0.002)
+        with self.core.lock:
+            return predicate()
+
+    def _on_fail(self, request, response):
+        core = self.core
+        immediate = bool(self.values["immediate_cut"])
+        with core.lock:
+            answer = core.request_cut(immediate)
+            state = core.state
+            t_req = core.last_t
+        how = "immediately (next sample)" if immediate else "at the next pass of the lowest orbit point"
+        if answer == "already":
+            response.success = False
+            if state == "cut":
+                response.message = (f"already failed: power cut at t={core.relay.cut_time:.6f} s "
+                                    f"(sample {core.cut_k}); call restore to re-levitate")
+            else:
+                response.message = "already failed: the cut is armed and waits for the lowest orbit point"
+            return response
+        self.node.get_logger().info(f"fail requested at t={t_req:.6f} s: cutting the power {how}")
+        if self._wait(lambda: core.state == "cut", float(self.values["fail_timeout_s"])):
+            response.success = True
+            where = "immediate cut" if immediate else "lowest orbit point"
+            response.message = (f"power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}, {where}; "
+                                f"requested at t={t_req:.6f} s)")
+            self.node.get_logger().info(response.message)
+        else:
+            response.success = False
+            response.message = (f"cut armed {how}, but it did not happen within {self.values['fail_timeout_s']:g} s "
+                                f"(wall clock): no sensor samples arriving? It stays armed")
+        return response
+
+    def _on_restore(self, request, response):
+        core = self.core
+        with core.lock:
+            state = core.state
+            levitated = core.monitor.levitated
+            if state == "energised" and levitated:
+                response.success = True
+                response.message = (f"already levitated (power on; levitated since t={core.monitor.since:.6f} s, "
+                                    f"orbit radius {core.monitor.last_radius * 1e6:.1f} um)")
+                return response
+            if state != "energised":
+                core.restore()
+            t0 = core.restored_at if state != "energised" else core.last_t
+        self.node.get_logger().info(f"restore: power on at t={t0:.6f} s, waiting for levitation")
+        timeout = float(self.values["restore_timeout_s"])
+        ok = self._wait(lambda: core.state == "energised" and core.monitor.levitated, timeout)
+        with core.lock:
+            crit = core.monitor.criteria
+            radius = core.monitor.last_radius
+            since = core.monitor.since
+        if ok:
+            response.success = True
+            response.message = (f"levitated at t={since:.6f} s (power restored at t={t0:.6f} s; orbit radius "
+                                f"{radius * 1e6:.1f} um <= {crit.fraction:g} x clearance "
+                                f"{crit.clearance * 1e6:.0f} um, settled)")
+        else:
+            r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
+            response.success = False
+            response.message = (f"power restored at t={t0:.6f} s, but the rotor was not levitated within "
+                                f"{timeout:g} s (wall clock); orbit radius {r}")
+        self.node.get_logger().info("restore: " + response.message)
+        return response

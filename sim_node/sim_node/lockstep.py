@@ -1,0 +1,164 @@
+"""The hardware-in-the-loop boundary: topic names, message layouts, QoS and the fast inbox.
+
+Both sides of the loop (sim_node and any controller, controller_node included) speak two
+Float64MultiArray topics, relative to the namespace (``amb``)::
+
+    sensor_voltage   [k, t, v_x1, v_y1, v_x2, v_y2]                       plant -> controller
+    control_current  [k, t, i_x1, i_y1, i_x2, i_y2, z_x1, z_y1, z_x2, z_y2]  controller -> plant
+
+k is the sample index (an integer carried as a float), t the sim time of the sample (s), v the
+probe voltages (V), i the control currents (A) and z the amplifier power switches (1 on, 0 off).
+The reply for sample k carries the same k; the plant holds it from t_k to t_{k+1}.
+
+The hot path never goes through an rclpy executor (one executor pass costs more than the
+whole DDS round trip): :class:`Inbox` owns a subscription in a callback group that no executor
+serves (:class:`NotExecuted`) and waits on its own wait set, on a wall-clock timeout, so it works
+under use_sim_time too (blocking in a callback would deadlock).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+SENSOR_TOPIC = "sensor_voltage"
+COMMAND_TOPIC = "control_current"
+TRUTH_SIGNALS_TOPIC = "truth/signals"
+JOINT_STATES_TOPIC = "truth/joint_states"
+CONTACT_TOPICS = ("truth/contact_left", "truth/contact_right")
+JOURNAL_TOPICS = ("truth/journal_left", "truth/journal_right")
+EVENTS_TOPIC = "events"
+FAIL_SERVICE = "fail"
+RESTORE_SERVICE = "restore"
+NAMESPACE = "amb"
+
+AXES = ("x1", "y1", "x2", "y2")
+SENSOR_LENGTH = 2 + 4           # k, t, 4 volts
+COMMAND_LENGTH = 2 + 4 + 4      # k, t, 4 currents, 4 switches
+JOINT_NAMES = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race",
+               "cb_right_inner_race", "cb_right_intermediate_race")
+
+#: The two loop topics: reliable, volatile, a few samples deep (the loop has one in flight).
+LOOP_QOS = QoSProfile(depth=16, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.VOLATILE)
+#: Truth batches and the ~1 kHz truth topics: reliable, so a recorder sees every sample.
+TRUTH_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                       durability=DurabilityPolicy.VOLATILE)
+#: Events: reliable + transient local, so a late joiner (a recorder, a test) gets the history.
+EVENTS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class NotExecuted(CallbackGroup):
+    """A callback group no executor ever runs: its entities are served by their owner's thread."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+class Inbox:
+    """A subscription read by the calling thread: :meth:`take` waits on a wall-clock timeout."""
+
+    def __init__(self, node, msg_type, topic: str, qos: QoSProfile = LOOP_QOS):
+        self.node = node
+        self.sub = node.create_subscription(msg_type, topic, _ignore, qos, callback_group=NotExecuted())
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+        self.stopped = False
+
+    def poll(self):
+        """The next queued message, or None (never blocks)."""
+        taken = self.sub.handle.take_message(self.sub.msg_type, False)
+        return None if taken is None else taken[0]
+
+    def take(self, timeout: float, slice_s: float = 0.05):
+        """The next message, waiting at most ``timeout`` wall seconds; None on timeout or stop."""
+        msg = self.poll()
+        if msg is not None:
+            return msg
+        deadline = time.monotonic() + timeout
+        ws = self._wait_set
+        handle = self.sub.handle
+        while not self.stopped:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                return None
+            ws.clear_entities()
+            ws.add_subscription(handle)
+            ws.wait(int(min(remaining, slice_s) * 1e9))
+            msg = self.poll()
+            if msg is not None:
+                return msg
+        return None
+
+    def publisher_count(self) -> int:
+        return self.sub.handle.get_publisher_count()
+
+
+def _ignore(_msg) -> None:
+    pass
+
+
+class BadMessage(ValueError):
+    """A loop message with the wrong length or non-finite entries."""
+
+
+def check_sensor(data) -> tuple[int, float, list]:
+    """(k, t, volts) from a sensor_voltage array; raises :class:`BadMessage` with the reason."""
+    if len(data) != SENSOR_LENGTH:
+        raise BadMessage(f"sensor_voltage has {len(data)} entries: expected {SENSOR_LENGTH} "
+                         f"[k, t, v_x1, v_y1, v_x2, v_y2]")
+    values = list(data)
+    for name, v in zip(("k", "t") + tuple("v_" + a for a in AXES), values):
+        if not math.isfinite(v):
+            raise BadMessage(f"sensor_voltage {name} = {v!r} is not finite")
+    k = values[0]
+    if k < 0 or k != int(k):
+        raise BadMessage(f"sensor_voltage k = {k!r} is not a sample index (integer >= 0)")
+    return int(k), values[1], values[2:]
+
+
+def check_command(data, current_limit: float) -> tuple[int, float, list, list]:
+    """(k, t, currents, switches) from a control_current array; raises :class:`BadMessage`.
+
+    Accepted: 10 finite entries, k an integer >= 0, |i| <= ``current_limit`` (A), switches 0 or 1.
+    """
+    if len(data) != COMMAND_LENGTH:
+        raise BadMessage(f"control_current has {len(data)} entries: expected {COMMAND_LENGTH} "
+                         f"[k, t, i_x1, i_y1, i_x2, i_y2, zeta_x1, zeta_y1, zeta_x2, zeta_y2]")
+    values = list(data)
+    names = ("k", "t") + tuple("i_" + a for a in AXES) + tuple("zeta_" + a for a in AXES)
+    for name, v in zip(names, values):
+        if not math.isfinite(v):
+            raise BadMessage(f"control_current {name} = {v!r} is not finite")
+    k = values[0]
+    if k < 0 or k != int(k):
+        raise BadMessage(f"control_current k = {k!r} is not a sample index (integer >= 0)")
+    currents = values[2:6]
+    switches = values[6:10]
+    for a, v in zip(AXES, currents):
+        if abs(v) > current_limit:
+            raise BadMessage(f"control_current i_{a} = {v!r} A is out of range: accepted "
+                             f"[{-current_limit:g}, {current_limit:g}] A")
+    for a, v in zip(AXES, switches):
+        if v not in (0.0, 1.0):
+            raise BadMessage(f"control_current zeta_{a} = {v!r} is not a power switch: accepted 0 or 1")
+    return int(k), values[1], currents, switches
+
+
+def sample_index_of(data) -> int | None:
+    """The sample index of a (possibly malformed) loop message, or None if unreadable."""
+    if len(data) == 0:
+        return None
+    k = data[0]
+    if not math.isfinite(k) or k < 0 or k != int(k):
+        return None
+    return int(k)
