@@ -1,1 +1,335 @@
-def main(): print("x")
+"""amb-analyze: the post-analysis report of one or two bags, in the paper's style.
+
+    amb-analyze bags/<run> [--compare bags/<other>] [--out DIR]
+
+Reads the bags with rosbags (AnyReader, Jazzy typestore; :mod:`amb_daq.bagread`), computes the
+metrics of MODEL.md section 10 with :mod:`amb_daq.metrics` from the bag's messages - the plant's
+truth batches (``/amb/truth/signals``, the simulation's values) and the instruments (``/daq/*``,
+what the rig would have measured) - and writes PNG figures and ``summary.md`` / ``summary.json``
+into DIR (default ``<first bag>/report``):
+
+- ``orbit.png`` journal orbit at the left CB with the clearance circle (Figs 5 / 11), truth and
+  the probes' rigid-rotor extrapolation;
+- ``contact_force.png`` contact force vs time (Fig 6);
+- ``speeds.png`` rotor, inner-race and intermediate-race speeds, truth and stripe sensors
+  (Figs 7 / 12);
+- ``heat.png`` rub and bearing heat energy of the left CB (Fig 8);
+- ``temperature.png`` inner-race temperature, thermal model and IR thermometer (Fig 13).
+
+With two runs (one DDCB, one SDCB) the summary puts DDCB beside SDCB, their ratio and the
+paper's value.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics as M
+from .bagread import load_run
+
+CB = "left"
+
+
+def _geometry(run):
+    """(journal radius, bore radius) in m, from the bag's custom data or the plant parameters."""
+    c = run.custom
+    if "journal_radius_m" in c and "bore_radius_m" in c:
+        return float(c["journal_radius_m"]), float(c["bore_radius_m"])
+    from amb_plant import load_parameters
+    p = load_parameters()
+    return p.rotor.journal_radius, p.contact.bore_radius
+
+
+def _cb_extrapolation(run):
+    """Journal centre at the CB planes from the DAQ's probe displacements (t, xl, yl, xr, yr)."""
+    if run.displacement is None:
+        return None
+    c = run.custom
+    if "sensor_offset_m" in c and "cb_offset_m" in c:
+        ls, lb = float(c["sensor_offset_m"]), float(c["cb_offset_m"])
+    else:
+        from amb_plant import load_parameters
+        p = load_parameters()
+        ls, lb = p.rotor.sensor_offset, p.rotor.cb_offset
+    d = run.displacement
+    r = lb / ls
+    x1, y1, x2, y2 = d[:, 1], d[:, 2], d[:, 3], d[:, 4]
+    xm, ym, dx, dy = 0.5 * (x1 + x2), 0.5 * (y1 + y2), 0.5 * (x2 - x1), 0.5 * (y2 - y1)
+    return d[:, 0], xm - r * dx, ym - r * dy, xm + r * dx, ym + r * dy
+
+
+def run_metrics(run) -> dict:
+    """Simulation metrics (truth) and instrument metrics (DAQ) of one run."""
+    rr, rb = _geometry(run)
+    t_cut = run.t_cut
+    out = {"name": run.name, "bag": run.path, "catcher": run.catcher, "t_cut_s": t_cut}
+    if run.truth is not None and run.truth.shape[0] and not math.isnan(t_cut):
+        out["sim"] = M.drop_metrics(run.col("t"), run.columns, t_cut, rr, rb, cb=CB)
+    else:
+        out["sim"] = {}
+    daq = {}
+    if run.speed is not None and run.speed.shape[0] and not math.isnan(t_cut):
+        names = run.speed_names
+        w = {n: run.speed[:, i] for i, n in enumerate(names)}
+        st = run.speed_t
+        daq["inner_race_spin_up_s"] = M.inner_race_spin_up_time(st, w["rotor"], w[f"{CB}_inner_race"], t_cut, rr, rb)
+        daq["intermediate_race_spin_up_s"] = M.intermediate_race_spin_up_time(
+            st, w[f"{CB}_intermediate_race"], t_cut)
+        daq["intermediate_to_inner_speed_ratio"] = M.speed_ratio(st, w[f"{CB}_intermediate_race"],
+                                                                 w[f"{CB}_inner_race"])
+    key = f"{CB}_inner_race"
+    if key in run.temperature and not math.isnan(t_cut):
+        tt, temp = run.temperature[key]
+        daq["max_temperature_rise_K"] = M.max_temperature_rise(tt, temp, t_cut)
+    ext = _cb_extrapolation(run)
+    if ext is not None and not math.isnan(t_cut):
+        daq["peak_journal_radius_m"] = M.peak_journal_radius(ext[0], ext[1], ext[2], t_cut)
+    out["daq"] = daq
+    return out
+
+
+# -------------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _rel(run, t):
+    return np.asarray(t) - run.t_cut
+
+
+def fig_orbit(runs, out: Path):
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(runs), figsize=(5.2 * len(runs), 5), squeeze=False)
+    for ax, run in zip(axes[0], runs):
+        rr, rb = _geometry(run)
+        c_um = (rb - rr) * 1e6
+        th = np.linspace(0, 2 * np.pi, 361)
+        ax.plot(c_um * np.cos(th), c_um * np.sin(th), "k--", lw=1, label=f"clearance {c_um:.0f} um")
+        tr = _rel(run, run.col("t"))
+        m = (tr >= 0) & (tr <= 0.2)
+        ax.plot(run.col(f"{CB}_journal_x")[m] * 1e6, run.col(f"{CB}_journal_y")[m] * 1e6, lw=0.6,
+                label="journal (truth)")
+        ext = _cb_extrapolation(run)
+        if ext is not None:
+            te = _rel(run, ext[0])
+            me = (te >= 0) & (te <= 0.2)
+            ax.plot(ext[1][me] * 1e6, ext[2][me] * 1e6, lw=0.4, alpha=0.7, label="from probes (DAQ)")
+        ax.set_aspect("equal")
+        lim = 1.25 * c_um
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_xlabel("x (um)")
+        ax.set_ylabel("y (um)")
+        ax.set_title(f"{run.catcher.upper()}: journal orbit, {CB} CB, 0-0.2 s")
+        ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def _overlay(runs, out: Path, series, ylabel, title, t_end=None, scale=1.0):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for run in runs:
+        for label, t, y, style in series(run):
+            tr = _rel(run, t)
+            m = tr >= -0.005 if t_end is None else (tr >= -0.005) & (tr <= t_end)
+            ax.plot(tr[m], np.asarray(y)[m] * scale, style, lw=0.9, label=f"{run.catcher.upper()} {label}")
+    ax.set_xlabel("time after power cut (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def fig_force(runs, out):
+    _overlay(runs, out, lambda r: [("contact force (truth)", r.col("t"), r.col(f"{CB}_normal_force"), "-")],
+             "contact force F_n (N)", f"Contact force, {CB} CB", t_end=0.2)
+
+
+def fig_speeds(runs, out):
+    plt = _plt()
+    fig, axes = plt.subplots(len(runs), 1, figsize=(7.5, 3.6 * len(runs)), squeeze=False)
+    for ax, run in zip(axes[:, 0], runs):
+        tr = _rel(run, run.col("t"))
+        m = tr >= -0.005
+        for col, lab in (("rotor_speed", "rotor"), (f"{CB}_inner_race_speed", "inner race"),
+                         (f"{CB}_intermediate_race_speed", "intermediate race")):
+            ax.plot(tr[m], run.col(col)[m], lw=1.0, label=f"{lab} (truth)")
+        if run.speed is not None and run.speed.shape[0]:
+            ts = _rel(run, run.speed_t)
+            ms = ts >= -0.005
+            for name, lab in (("rotor", "rotor"), (f"{CB}_inner_race", "inner race"),
+                              (f"{CB}_intermediate_race", "intermediate race")):
+                i = run.speed_names.index(name)
+                ax.plot(ts[ms], run.speed[ms, i], ".", ms=1.5, label=f"{lab} (stripe sensor)")
+        ax.set_xlabel("time after power cut (s)")
+        ax.set_ylabel("speed (rad/s)")
+        ax.set_title(f"{run.catcher.upper()}: speeds, {CB} CB")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def fig_heat(runs, out):
+    _overlay(runs, out, lambda r: [("rub heat E_r", r.col("t"), r.col(f"{CB}_rub_heat"), "-"),
+                                   ("bearing heat E_b", r.col("t"), r.col(f"{CB}_bearing_heat"), "--")],
+             "heat energy (J)", f"Rub and bearing heat, {CB} CB")
+
+
+def fig_temperature(runs, out):
+    def series(r):
+        s = [("inner race (thermal model)", r.col("t"), r.col(f"{CB}_inner_race_temperature"), "-")]
+        key = f"{CB}_inner_race"
+        if key in r.temperature:
+            s.append(("inner race (IR thermometer)", r.temperature[key][0], r.temperature[key][1], "--"))
+        return s
+    _overlay(runs, out, series, "temperature (degC)", f"Inner-race temperature, {CB} CB")
+
+
+FIGURES = {"orbit.png": fig_orbit, "contact_force.png": fig_force, "speeds.png": fig_speeds,
+           "heat.png": fig_heat, "temperature.png": fig_temperature}
+
+
+# -------------------------------------------------------------------------------- summary
+ROWS = [
+    ("peak_contact_force_N", "peak contact force 0-0.2 s (N)", "sim"),
+    ("peak_journal_radius_m", "peak journal radius after 10 ms (um)", "sim"),
+    ("orbit_angular_range_deg", "orbit angular range in contact 0-0.2 s (deg)", "sim"),
+    ("inner_race_spin_up_s", "inner-race spin-up t_bi (s)", "sim"),
+    ("intermediate_race_spin_up_s", "intermediate-race spin-up t_bo (s)", "sim"),
+    ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, last 0.1 s", "sim"),
+    ("rub_heat_0_2s_J", "rub heat at 0.2 s (J)", "sim"),
+    ("bearing_heat_0_2s_J", "bearing heat at 0.2 s (J)", "sim"),
+    ("max_temperature_rise_K", "max inner-race temperature rise (K)", "sim"),
+    ("inner_race_spin_up_s", "inner-race spin-up t_bi, stripe sensors (s)", "daq"),
+    ("intermediate_race_spin_up_s", "intermediate-race spin-up t_bo, stripe sensors (s)", "daq"),
+    ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, stripe sensors", "daq"),
+    ("max_temperature_rise_K", "max temperature rise, IR thermometer (K)", "daq"),
+    ("peak_journal_radius_m", "peak journal radius, probes extrapolated (um)", "daq"),
+]
+
+#: The paper's value beside each row (MODEL.md section 10): DDCB/SDCB ratio or DDCB value.
+PAPER_TEXT = {
+    ("peak_contact_force_N", "sim"): "ratio 0.70-0.80",
+    ("peak_journal_radius_m", "sim"): "ratio ~0.70",
+    ("orbit_angular_range_deg", "sim"): "DDCB ~120, SDCB ~270 (ratio ~0.44)",
+    ("inner_race_spin_up_s", "sim"): "DDCB ~0.06",
+    ("inner_race_spin_up_s", "daq"): "DDCB ~0.04 (experiment)",
+    ("intermediate_race_spin_up_s", "sim"): "DDCB ~0.2",
+    ("intermediate_race_spin_up_s", "daq"): "DDCB ~0.15 (experiment)",
+    ("intermediate_to_inner_speed_ratio", "sim"): "DDCB ~0.17",
+    ("rub_heat_0_2s_J", "sim"): "ratio ~0.75",
+    ("max_temperature_rise_K", "sim"): "ratio ~0.50 (experiment)",
+    ("max_temperature_rise_K", "daq"): "ratio ~0.50 (experiment)",
+}
+
+
+def _fmt(key, v):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    if key.endswith("_m"):
+        return f"{v * 1e6:.1f}"
+    return f"{v:.4g}"
+
+
+def summary_markdown(results, pair) -> str:
+    lines = ["# Rotor-drop report", ""]
+    for r in results:
+        lines.append(f"- **{r['name']}** ({r['catcher'].upper()}), bag `{r['bag']}`, power cut at "
+                     f"t = {r['t_cut_s']:.4f} s (sim time)")
+    lines += ["", "Metrics of the left catcher bearing, times after the power cut. *sim*: the plant's "
+              "truth topic; *daq*: the emulated instruments (stripe sensors, IR thermometer, probes).", ""]
+    if pair:
+        d, s = pair
+        lines += ["| metric | source | DDCB | SDCB | DDCB/SDCB | paper |",
+                  "|---|---|---|---|---|---|"]
+        for key, label, src in ROWS:
+            a, b = d[src].get(key), s[src].get(key)
+            ratio = (a / b) if (a is not None and b not in (None, 0) and not math.isnan(a) and not math.isnan(b)) \
+                else math.nan
+            paper = PAPER_TEXT.get((key, src), "")
+            lines.append(f"| {label} | {src} | {_fmt(key, a)} | {_fmt(key, b)} | "
+                         f"{'n/a' if math.isnan(ratio) else f'{ratio:.3f}'} | {paper} |")
+    else:
+        cols = " | ".join(r["name"] for r in results)
+        lines += [f"| metric | source | {cols} | paper |", "|---|---|" + "---|" * len(results) + "---|"]
+        for key, label, src in ROWS:
+            vals = " | ".join(_fmt(key, r[src].get(key)) for r in results)
+            paper = PAPER_TEXT.get((key, src), "")
+            lines.append(f"| {label} | {src} | {vals} | {paper} |")
+    lines += ["", "Figures: " + ", ".join(f"[{f}]({f})" for f in FIGURES), ""]
+    return "\n".join(lines)
+
+
+def _clean(o):
+    if isinstance(o, float) and (math.isnan(o) or math.isinf(o)):
+        return None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
+def analyze(bags, out=None, progress=print) -> dict:
+    """Load the bags, compute the metrics, write figures and summaries; returns the summary."""
+    bags = [Path(b) for b in bags]
+    out = Path(out) if out else bags[0] / ("report" if len(bags) == 1 else f"report_vs_{bags[1].name}")
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for b in bags:
+        progress(f"amb-analyze: reading {b}")
+        run = load_run(b, keep_raw=False)
+        if run.truth is None:
+            raise ValueError(f"{b}: no /amb/truth/signals messages: the report needs the truth topic")
+        runs.append(run)
+    results = [run_metrics(r) for r in runs]
+    pair = None
+    by = {r["catcher"]: r for r in results}
+    if len(results) == 2 and set(by) == {"ddcb", "sdcb"}:
+        pair = (by["ddcb"], by["sdcb"])
+    for name, fn in FIGURES.items():
+        progress(f"amb-analyze: drawing {out / name}")
+        fn(runs, out / name)
+    summary = {"runs": results, "figures": [str(out / f) for f in FIGURES], "paper": M.PAPER}
+    if pair:
+        summary["comparison"] = {"ddcb": pair[0]["name"], "sdcb": pair[1]["name"],
+                                 "ratios_sim": M.ddcb_sdcb_ratios(pair[0]["sim"], pair[1]["sim"])}
+    (out / "summary.json").write_text(json.dumps(_clean(summary), indent=2))
+    (out / "summary.md").write_text(summary_markdown(results, pair))
+    summary["out"] = str(out)
+    return summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="amb-analyze", description=__doc__.split("\n\n")[0])
+    ap.add_argument("bag", help="bag directory bags/<run>")
+    ap.add_argument("--compare", help="second bag (e.g. the SDCB run beside a DDCB run)")
+    ap.add_argument("--out", help="output directory (default <bag>/report)")
+    args = ap.parse_args(argv)
+    bags = [args.bag] + ([args.compare] if args.compare else [])
+    try:
+        s = analyze(bags, args.out)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"amb-analyze: {exc}", file=sys.stderr)
+        return 1
+    print(f"amb-analyze: report in {s['out']} (summary.md, summary.json, {len(FIGURES)} figures)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

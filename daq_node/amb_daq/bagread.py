@@ -1,0 +1,153 @@
+"""Read a bench bag back with a standard reader (rosbags AnyReader, Jazzy typestore).
+
+:func:`load_run` returns the experiment as arrays: the truth batches concatenated (columns by
+the names in each batch's dim[1] label), the DAQ's speeds, temperatures, displacements and raw
+frames, the events, and the bag's custom data (catcher, run, trigger time). Nothing here decodes
+CDR itself: every message goes through ``AnyReader.deserialize``.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+TRUTH_TOPIC = "/amb/truth/signals"
+SPEED_TOPIC = "/daq/speed"
+DISPLACEMENT_TOPIC = "/daq/displacement"
+EVENTS_TOPIC = "/amb/events"
+TEMPERATURE_PREFIX = "/daq/temperature/"
+RAW_PREFIX = "/daq/raw/"
+
+
+def stamp_s(header) -> float:
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def batch_rows(msg) -> tuple[list[str], np.ndarray]:
+    """(column names, rows) of a 2-D Float64MultiArray batch (dim[0] rows, dim[1] columns)."""
+    dims = msg.layout.dim
+    cols = dims[1].label.split(",")
+    rows = int(dims[0].size)
+    data = np.asarray(msg.data, dtype=float)[msg.layout.data_offset:]
+    return cols, data[: rows * len(cols)].reshape(rows, len(cols))
+
+
+@dataclass
+class RunData:
+    path: str
+    name: str
+    custom: dict
+    truth_columns: list = field(default_factory=list)
+    truth: np.ndarray | None = None                 # rows x columns
+    speed_names: list = field(default_factory=list)
+    speed_t: np.ndarray | None = None
+    speed: np.ndarray | None = None                 # rows x names (rad/s)
+    temperature: dict = field(default_factory=dict)  # name -> (t, degC)
+    displacement_columns: list = field(default_factory=list)
+    displacement: np.ndarray | None = None
+    raw: dict = field(default_factory=dict)          # board -> (columns, rows)
+    events: list = field(default_factory=list)
+    counts: dict = field(default_factory=dict)       # topic -> messages read
+    log_times: dict = field(default_factory=dict)    # topic -> np.ndarray of log times (ns)
+    types: dict = field(default_factory=dict)        # topic -> msgtype
+
+    def col(self, name) -> np.ndarray:
+        return self.truth[:, self.truth_columns.index(name)]
+
+    @property
+    def columns(self) -> dict:
+        return {n: self.truth[:, i] for i, n in enumerate(self.truth_columns)}
+
+    @property
+    def t_cut(self) -> float:
+        for e in self.events:
+            if e.get("kind") == "power_cut":
+                return float(e["t"])
+        if "t_cut" in self.custom:
+            return float(self.custom["t_cut"])
+        if "trigger_time" in self.custom:
+            return float(self.custom["trigger_time"])
+        return math.nan
+
+    @property
+    def catcher(self) -> str:
+        return self.custom.get("catcher", "unknown")
+
+
+def read_custom_data(bag_dir) -> dict:
+    """custom_data of the bag's metadata.yaml (run, catcher, trigger time, geometry, ...)."""
+    import yaml
+    info = yaml.safe_load((Path(bag_dir) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return dict(info.get("custom_data") or {})
+
+
+def load_run(bag_dir, topics=None, keep_raw=True) -> RunData:
+    bag_dir = Path(bag_dir)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    truth_parts, speed_t, speed_v, disp_parts = [], [], [], []
+    temps: dict = {}
+    raw: dict = {}
+    events = []
+    counts: dict = {}
+    logs: dict = {}
+    types: dict = {}
+    truth_cols = disp_cols = None
+    names = []
+    with AnyReader([bag_dir], default_typestore=ts) as reader:
+        custom = read_custom_data(bag_dir)
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        for c in conns:
+            types[c.topic] = c.msgtype
+        for conn, t_ns, data in reader.messages(connections=conns):
+            topic = conn.topic
+            counts[topic] = counts.get(topic, 0) + 1
+            logs.setdefault(topic, []).append(t_ns)
+            if topic == TRUTH_TOPIC:
+                msg = reader.deserialize(data, conn.msgtype)
+                truth_cols, rows = batch_rows(msg)
+                truth_parts.append(rows)
+            elif topic == SPEED_TOPIC:
+                msg = reader.deserialize(data, conn.msgtype)
+                names = list(msg.name)
+                speed_t.append(stamp_s(msg.header))
+                speed_v.append(np.asarray(msg.velocity, dtype=float))
+            elif topic.startswith(TEMPERATURE_PREFIX):
+                msg = reader.deserialize(data, conn.msgtype)
+                temps.setdefault(topic[len(TEMPERATURE_PREFIX):], []).append(
+                    (stamp_s(msg.header), msg.temperature))
+            elif topic == DISPLACEMENT_TOPIC:
+                msg = reader.deserialize(data, conn.msgtype)
+                disp_cols, rows = batch_rows(msg)
+                disp_parts.append(rows)
+            elif topic.startswith(RAW_PREFIX) and keep_raw:
+                msg = reader.deserialize(data, conn.msgtype)
+                cols, rows = batch_rows(msg)
+                raw.setdefault(topic[len(RAW_PREFIX):], (cols, []))[1].append(rows)
+            elif topic == EVENTS_TOPIC:
+                msg = reader.deserialize(data, conn.msgtype)
+                try:
+                    events.append(json.loads(msg.data))
+                except ValueError:
+                    pass
+    run = RunData(str(bag_dir), bag_dir.name, custom)
+    if truth_parts:
+        run.truth_columns = truth_cols
+        run.truth = np.vstack(truth_parts)
+    run.speed_names = names
+    run.speed_t = np.asarray(speed_t)
+    run.speed = np.vstack(speed_v) if speed_v else np.zeros((0, len(names)))
+    run.temperature = {k: (np.array([a for a, _ in v]), np.array([b for _, b in v])) for k, v in temps.items()}
+    if disp_parts:
+        run.displacement_columns = disp_cols
+        run.displacement = np.vstack(disp_parts)
+    run.raw = {k: (cols, np.vstack(parts)) for k, (cols, parts) in raw.items()}
+    run.events = events
+    run.counts = counts
+    run.log_times = {k: np.asarray(v, dtype=np.int64) for k, v in logs.items()}
+    run.types = types
+    return run

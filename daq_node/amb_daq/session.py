@@ -1,0 +1,344 @@
+"""The DAQ's behaviour without ROS: instruments on truth batches, pre-trigger buffer, recording.
+
+:class:`DaqSession` is what daq_node runs; the node only moves bytes between DDS and it. Every
+message - the instruments' outputs it produces and the bench topics it records - passes through
+as CDR bytes with its sim time, so the recording happens inside the node with no extra DDS hop.
+A ``codec`` serializes and deserializes with a standard library: :class:`RosbagsCodec` (rosbags'
+Jazzy typestore, no ROS needed; offline use, tests, bench) or the node's rclpy codec.
+
+Recording: messages are kept in a ring buffer covering the last ``pre_trigger`` s of sim time.
+A trigger - the plant's ``power_cut`` event (``auto_trigger``) or :meth:`start_recording` -
+opens ``bags/<run>/`` and writes the buffer first, so the bag starts ``pre_trigger`` before the
+trigger; an automatic recording stops ``post_trigger`` s after it, a manual one at
+:meth:`stop_recording`. Run names: ``<UTC yyyymmdd-HHMMSS>_<catcher>[_<label>]``.
+"""
+from __future__ import annotations
+
+import collections
+import datetime as _dt
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .bag import BagError, BagRecorder, qos_profile
+from .instruments import (BOARDS, CHANNEL_MAP, DISPLACEMENT_COLUMNS, SPEED_NAMES, TEMPERATURE_NAMES,
+                          DaqFrontEnd)
+
+FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+TEMPERATURE = "sensor_msgs/msg/Temperature"
+
+#: What daq_node publishes: topic -> (type, QoS profile dict). All in sim time.
+OUTPUT_TOPICS = {
+    **{f"/daq/raw/{b}": (FLOAT64_MULTIARRAY, qos_profile(depth=100)) for b in BOARDS},
+    "/daq/displacement": (FLOAT64_MULTIARRAY, qos_profile(depth=100)),
+    "/daq/speed": (JOINT_STATE, qos_profile(depth=100)),
+    **{f"/daq/temperature/{n}": (TEMPERATURE, qos_profile(depth=10)) for n in TEMPERATURE_NAMES},
+}
+
+#: Bench topics daq_node records (topic -> (type, group, QoS the publisher is expected to offer;
+#: the node replaces it by what the publisher really offers when it can see it)).
+TRUTH = "truth"
+CONTROLLER = "controller"
+PLANT = "plant"
+INPUT_TOPICS = {
+    "/amb/truth/signals": (FLOAT64_MULTIARRAY, TRUTH, qos_profile(depth=100)),
+    "/amb/truth/joint_states": (JOINT_STATE, TRUTH, qos_profile(depth=10)),
+    "/amb/truth/contact_left": ("geometry_msgs/msg/WrenchStamped", TRUTH, qos_profile(depth=10)),
+    "/amb/truth/contact_right": ("geometry_msgs/msg/WrenchStamped", TRUTH, qos_profile(depth=10)),
+    "/amb/truth/journal_left": ("geometry_msgs/msg/PointStamped", TRUTH, qos_profile(depth=10)),
+    "/amb/truth/journal_right": ("geometry_msgs/msg/PointStamped", TRUTH, qos_profile(depth=10)),
+    "/amb/sensor_voltage": (FLOAT64_MULTIARRAY, CONTROLLER, qos_profile(depth=100)),
+    "/amb/control_current": (FLOAT64_MULTIARRAY, CONTROLLER, qos_profile(depth=100)),
+    "/amb/events": ("std_msgs/msg/String", PLANT, qos_profile(durability="transient_local", depth=100)),
+    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", PLANT, qos_profile(depth=10)),
+}
+TRUTH_TOPIC = "/amb/truth/signals"
+EVENTS_TOPIC = "/amb/events"
+
+
+def message_time_ns(topic: str, msgtype: str, msg) -> int | None:
+    """Sim time (ns) a message carries: header stamp, the t inside a MultiArray, an event's t."""
+    try:
+        if hasattr(msg, "header"):
+            return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        if hasattr(msg, "clock"):
+            return int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+        if msgtype == FLOAT64_MULTIARRAY:
+            data = msg.data
+            dims = msg.layout.dim
+            if len(dims) >= 2 and dims[0].label == "samples":      # batch: last row's t (column 0)
+                n, m = int(dims[0].size), int(dims[1].size)
+                return int(round(float(data[msg.layout.data_offset + (n - 1) * m]) * 1e9)) if n else None
+            if len(data) >= 2:                                      # [k, t, ...]
+                return int(round(float(data[1]) * 1e9))
+        if msgtype == "std_msgs/msg/String":
+            return int(round(float(json.loads(msg.data)["t"]) * 1e9))
+    except (ValueError, KeyError, IndexError, TypeError, AttributeError):
+        return None
+    return None
+
+
+class RosbagsCodec:
+    """CDR through rosbags' Jazzy typestore (ROS-free)."""
+
+    def __init__(self):
+        from .bag import typestore
+        self.ts = typestore()
+        T = self.ts.types
+        self._F = T[FLOAT64_MULTIARRAY]
+        self._L = T["std_msgs/msg/MultiArrayLayout"]
+        self._D = T["std_msgs/msg/MultiArrayDimension"]
+        self._J = T[JOINT_STATE]
+        self._T = T[TEMPERATURE]
+        self._H = T["std_msgs/msg/Header"]
+        self._Time = T["builtin_interfaces/msg/Time"]
+
+    def _stamp(self, t):
+        ns = int(round(t * 1e9))
+        return self._Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def multiarray(self, columns, rows) -> bytes:
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        n, m = rows.shape
+        msg = self._F(layout=self._L(dim=[self._D(label="samples", size=n, stride=n * m),
+                                          self._D(label=",".join(columns), size=m, stride=m)],
+                                     data_offset=0), data=rows.reshape(-1))
+        return bytes(self.ts.serialize_cdr(msg, FLOAT64_MULTIARRAY))
+
+    def joint_state(self, t, names, velocities, frame_id="") -> bytes:
+        msg = self._J(header=self._H(stamp=self._stamp(t), frame_id=frame_id), name=list(names),
+                      position=np.zeros(0), velocity=np.asarray(velocities, dtype=np.float64),
+                      effort=np.zeros(0))
+        return bytes(self.ts.serialize_cdr(msg, JOINT_STATE))
+
+    def temperature(self, t, frame_id, value, variance) -> bytes:
+        msg = self._T(header=self._H(stamp=self._stamp(t), frame_id=frame_id), temperature=float(value),
+                      variance=float(variance))
+        return bytes(self.ts.serialize_cdr(msg, TEMPERATURE))
+
+    def decode(self, data: bytes, msgtype: str):
+        return self.ts.deserialize_cdr(data, msgtype)
+
+    @staticmethod
+    def batch(msg):
+        dims = msg.layout.dim
+        cols = dims[1].label.split(",")
+        n = int(dims[0].size)
+        return cols, np.asarray(msg.data, dtype=float)[msg.layout.data_offset:][: n * len(cols)].reshape(n, len(cols))
+
+
+@dataclass
+class SessionOptions:
+    bag_root: str = "bags"
+    catcher: str = "ddcb"
+    run_label: str = ""
+    auto_trigger: bool = True
+    pre_trigger: float = 0.05        # s (sim)
+    post_trigger: float = 0.5        # s (sim); 0 = until stop
+    record_truth: bool = True
+    record_controller: bool = True
+    record_plant: bool = True
+    chunk_duration: float = 0.2      # s (sim), <= 1 s
+    compression: str = "zstd"
+    queue_size: int = 50000
+
+
+def run_name(catcher: str, label: str = "", when: _dt.datetime | None = None) -> str:
+    when = when or _dt.datetime.now(_dt.timezone.utc)
+    name = f"{when:%Y%m%d-%H%M%S}_{catcher}"
+    return f"{name}_{label}" if label else name
+
+
+class DaqSession:
+    def __init__(self, params, instruments, codec, options: SessionOptions | None = None, seed=0,
+                 log=None, on_recording_change=None):
+        self.params = params
+        self.inst = instruments
+        self.codec = codec
+        self.opt = options or SessionOptions()
+        self.front = DaqFrontEnd(params, instruments, seed=seed)
+        self.log = log or (lambda level, text: None)
+        self.on_recording_change = on_recording_change
+        self.ring: collections.deque = collections.deque()
+        self.latest_ns = None
+        self.recorder: BagRecorder | None = None
+        self.stop_at_ns = None
+        self.last_bag: str = ""
+        self.last_status = None
+        self.offered_qos: dict = {}            # topic -> [qos dicts] seen on the graph
+        self.t_cut = None
+        self.seen_types: dict = {}             # topic -> msgtype of recorded inputs
+
+    # ------------------------------------------------------------------------- topics
+    def recorded_inputs(self) -> dict:
+        groups = {TRUTH: self.opt.record_truth, CONTROLLER: self.opt.record_controller,
+                  PLANT: self.opt.record_plant}
+        return {k: v for k, v in INPUT_TOPICS.items() if groups[v[1]]}
+
+    def _topic_table(self) -> dict:
+        table = {t: (ty, self.offered_qos.get(t) or [q]) for t, (ty, _, q) in self.recorded_inputs().items()}
+        table.update({t: (ty, [q]) for t, (ty, q) in OUTPUT_TOPICS.items()})
+        return table
+
+    # ------------------------------------------------------------------------- inputs
+    def on_input(self, topic: str, data: bytes, msg=None, now_ns: int | None = None):
+        """A bench message arrived (CDR bytes; ``msg`` its deserialized form if the caller has it).
+        Returns the DAQ outputs [(topic, stamp_ns, bytes)] to publish."""
+        entry = INPUT_TOPICS.get(topic)
+        msgtype = entry[0] if entry else None
+        if msg is None and msgtype is not None:
+            msg = self.codec.decode(data, msgtype)
+        t_ns = message_time_ns(topic, msgtype, msg) if msg is not None else None
+        if t_ns is None:
+            t_ns = now_ns if now_ns is not None else (self.latest_ns or 0)
+        outputs = []
+        if topic == TRUTH_TOPIC:
+            cols, rows = self.codec.batch(msg)
+            outputs = self._instruments(rows)
+        if topic in self.recorded_inputs():
+            self._record(topic, t_ns, data)
+        for ot, ons, ob in outputs:
+            self._record(ot, ons, ob)
+        if topic == EVENTS_TOPIC:
+            self._event(msg.data, t_ns)
+        self._advance(t_ns)
+        return outputs
+
+    def _instruments(self, rows):
+        out = self.front.process(rows)
+        res = []
+        c = self.codec
+        for b, fr in out.frames.items():
+            if fr.shape[0]:
+                res.append((f"/daq/raw/{b}", int(round(fr[-1, 0] * 1e9)),
+                            c.multiarray(("t",) + CHANNEL_MAP[b], fr)))
+        d = out.displacement
+        if d is not None and d.shape[0]:
+            res.append(("/daq/displacement", int(round(d[-1, 0] * 1e9)), c.multiarray(DISPLACEMENT_COLUMNS, d)))
+        for i, tu in enumerate(out.speed_times if out.speed_times is not None else ()):
+            res.append(("/daq/speed", int(round(tu * 1e9)), c.joint_state(tu, SPEED_NAMES, out.speeds[i])))
+        res_ir = self.inst.ir_thermometer.resolution
+        var = (res_ir ** 2) / 12.0
+        for i, tu in enumerate(out.temperature_times if out.temperature_times is not None else ()):
+            for j, n in enumerate(TEMPERATURE_NAMES):
+                res.append((f"/daq/temperature/{n}", int(round(tu * 1e9)),
+                            c.temperature(tu, n, out.temperatures[i, j], var)))
+        return res
+
+    def _event(self, text, t_ns):
+        try:
+            ev = json.loads(text)
+        except ValueError:
+            return
+        if ev.get("kind") == "power_cut":
+            self.t_cut = float(ev.get("t", t_ns * 1e-9))
+            if self.opt.auto_trigger and self.recorder is None:
+                self.start_recording(trigger="power_cut", t_trigger_ns=int(round(self.t_cut * 1e9)))
+
+    def _record(self, topic, t_ns, data):
+        if self.recorder is not None:
+            self.recorder.write(topic, t_ns, data)
+        elif self.opt.pre_trigger > 0:
+            self.ring.append((topic, t_ns, data))
+
+    def _advance(self, t_ns):
+        if self.latest_ns is None or t_ns > self.latest_ns:
+            self.latest_ns = t_ns
+        horizon = self.latest_ns - int(self.opt.pre_trigger * 1e9)
+        ring = self.ring
+        while ring and ring[0][1] < horizon:
+            ring.popleft()
+        if self.recorder is not None and self.stop_at_ns is not None and self.latest_ns > self.stop_at_ns:
+            self.stop_recording(reason="post-trigger window complete")
+        if self.recorder is not None and self.recorder.status.state == "failed":
+            # the writer thread stopped on a write error and salvaged the bag: report, keep serving
+            rec, self.recorder = self.recorder, None
+            self.stop_at_ns = None
+            self.last_status = rec.status
+            self.log("error", rec.status.error + "; " + rec.status.salvaged)
+            if self.on_recording_change:
+                self.on_recording_change(self.status())
+
+    # ------------------------------------------------------------------------- recording
+    def start_recording(self, trigger="service", t_trigger_ns=None, label=None):
+        """Open a new bag with the pre-trigger buffer. Returns (ok, message)."""
+        if self.recorder is not None:
+            return False, f"already recording to {self.recorder.bag_dir}"
+        t_trig = t_trigger_ns if t_trigger_ns is not None else (self.latest_ns or 0)
+        root = Path(self.opt.bag_root)
+        base = run_name(self.opt.catcher, self.opt.run_label if label is None else label)
+        name, k = base, 1
+        while (root / name).exists():
+            k += 1
+            name = f"{base}_{k}"
+        p = self.params
+        custom = {
+            "run": name, "catcher": self.opt.catcher, "trigger": trigger,
+            "trigger_time": f"{t_trig * 1e-9:.9f}", "pre_trigger_s": f"{self.opt.pre_trigger:g}",
+            "post_trigger_s": f"{self.opt.post_trigger:g}",
+            "wall_time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "journal_radius_m": repr(p.rotor.journal_radius), "bore_radius_m": repr(p.contact.bore_radius),
+            "sensor_offset_m": repr(p.rotor.sensor_offset), "cb_offset_m": repr(p.rotor.cb_offset),
+            "channel_map": json.dumps(CHANNEL_MAP), "instruments": json.dumps(self.inst.yaml_values()),
+            "parameters_source": str(p.source),
+        }
+        if self.t_cut is not None:
+            custom["t_cut"] = f"{self.t_cut:.9f}"
+        try:
+            rec = BagRecorder(root / name, queue_size=self.opt.queue_size, chunk_duration=self.opt.chunk_duration,
+                              compression=self.opt.compression, custom_data=custom)
+        except BagError as exc:
+            self.log("error", f"cannot start recording: {exc}")
+            return False, f"cannot start recording: {exc}"
+        for topic, (msgtype, qos) in self._topic_table().items():
+            rec.add_topic(topic, msgtype, qos)
+        start = t_trig - int(self.opt.pre_trigger * 1e9)
+        for topic, t_ns, data in self.ring:
+            if t_ns >= start:
+                rec.write(topic, t_ns, data)
+        self.ring.clear()
+        self.recorder = rec
+        self.last_status = None
+        self.stop_at_ns = (t_trig + int(self.opt.post_trigger * 1e9)
+                           if trigger == "power_cut" and self.opt.post_trigger > 0 else None)
+        self.last_bag = str(rec.bag_dir)
+        msg = (f"recording to {rec.bag_dir} (trigger {trigger} at t={t_trig * 1e-9:.4f} s, "
+               f"pre-trigger {self.opt.pre_trigger:g} s)")
+        self.log("info", msg)
+        if self.on_recording_change:
+            self.on_recording_change(self.status())
+        return True, msg
+
+    def stop_recording(self, reason="service"):
+        if self.recorder is None:
+            return False, "not recording" + (f" (last bag {self.last_bag})" if self.last_bag else "")
+        rec, self.recorder = self.recorder, None
+        self.stop_at_ns = None
+        st = rec.close()
+        self.last_status = st
+        if st.state == "closed":
+            msg = f"stopped ({reason}): {rec.bag_dir} holds {st.written} messages, {st.lost} lost"
+            self.log("info", msg)
+        else:
+            msg = f"recording failed: {st.error}; {st.salvaged}"
+            self.log("error", msg)
+        if self.on_recording_change:
+            self.on_recording_change(self.status())
+        return st.state == "closed", msg
+
+    def status(self) -> dict:
+        r = self.recorder
+        st = r.status if r is not None else self.last_status
+        return {"state": st.state if st else "idle", "recording": r is not None and r.status.state == "recording",
+                "bag": self.last_bag, "written": st.written if st else 0, "lost": st.lost if st else 0,
+                "error": st.error if st else "", "salvaged": st.salvaged if st else ""}
+
+    def close(self):
+        """Finish an open recording (SIGINT/SIGTERM path)."""
+        if self.recorder is not None:
+            return self.stop_recording(reason="shutdown")
+        return True, "not recording"
