@@ -1,0 +1,109 @@
+"""A stand-in for sim_node/controller_node in daq tests: publishes the bench's topic contract
+(/clock, /amb/truth/signals batches, /amb/events, /amb/sensor_voltage, /amb/control_current,
+/amb/truth/joint_states) from a real amb_plant drop, so daq_node can be tested before (and
+independently of) the real nodes. Truth rows come from run_drop (100 kHz output grid); each
+batch covers ``batch`` s of sim time.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from builtin_interfaces.msg import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+
+from amb_plant.truth import COLUMN, TRUTH_COLUMNS
+
+
+def stamp(t: float) -> Time:
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class BenchPublisher(Node):
+    def __init__(self, name="fake_bench"):
+        super().__init__(name)
+        rel = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self.truth_pub = self.create_publisher(Float64MultiArray, "/amb/truth/signals", rel)
+        self.sv_pub = self.create_publisher(Float64MultiArray, "/amb/sensor_voltage", rel)
+        self.cc_pub = self.create_publisher(Float64MultiArray, "/amb/control_current", rel)
+        self.js_pub = self.create_publisher(JointState, "/amb/truth/joint_states", rel)
+        self.ev_pub = self.create_publisher(String, "/amb/events", QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.published = {"/amb/truth/signals": [], "/amb/events": [], "/amb/sensor_voltage": [],
+                          "/amb/control_current": [], "/amb/truth/joint_states": []}
+
+    def wait_for_subscriber(self, topic="/amb/truth/signals", timeout=20.0):
+        pub = {"/amb/truth/signals": self.truth_pub}[topic]
+        t0 = time.monotonic()
+        while pub.get_subscription_count() == 0:
+            if time.monotonic() - t0 > timeout:
+                raise TimeoutError(f"no subscriber on {topic}")
+            time.sleep(0.05)
+
+    def play(self, result, t_start=None, t_end=None, batch=1e-3, controller_every=1e-4, pace=0.002,
+             events=True, stop=None):
+        """Publish the run's rows in [t_start, t_end] (sim s). ``stop()`` may end it early."""
+        t = result.t
+        rows_all = result.truth
+        t_start = t[0] if t_start is None else t_start
+        t_end = t[-1] if t_end is None else t_end
+        evs = sorted(([{"t": result.t_cut, "kind": "power_cut", "cb": -1, "detail": "test"}] if events else [])
+                     + [{"t": e.t, "kind": e.kind, "cb": e.cb, "detail": e.detail} for e in result.events
+                        if e.kind != "power_cut"] if events else [], key=lambda e: e["t"])
+        evs = [e for e in evs if t_start <= e["t"] <= t_end]
+        ei = 0
+        k = 0
+        next_ctrl = t_start
+        edge = t_start
+        i0 = int(np.searchsorted(t, t_start))
+        while edge < t_end - 1e-12:
+            if stop is not None and stop():
+                break
+            edge = min(edge + batch, t_end)
+            i1 = int(np.searchsorted(t, edge + 1e-12))
+            if i1 <= i0:
+                continue
+            rows = rows_all[i0:i1]
+            tb = float(rows[-1, 0])
+            while ei < len(evs) and evs[ei]["t"] <= tb:
+                text = json.dumps(evs[ei])
+                self.ev_pub.publish(String(data=text))
+                self.published["/amb/events"].append(text)
+                ei += 1
+            # controller signals at a reduced rate (test load), [k, t, ...]
+            for r in rows:
+                if r[0] + 1e-12 >= next_ctrl:
+                    v = [float(k), float(r[0])] + [float(x) for x in r[1:5]]
+                    self.sv_pub.publish(Float64MultiArray(data=v))
+                    c = [float(k), float(r[0]), 0.1, 0.2, 0.3, 0.4, 1.0, 1.0, 1.0, 1.0]
+                    self.cc_pub.publish(Float64MultiArray(data=c))
+                    self.published["/amb/sensor_voltage"].append(v)
+                    self.published["/amb/control_current"].append(c)
+                    k += 1
+                    next_ctrl = r[0] + controller_every
+            m = Float64MultiArray()
+            m.layout.dim = [MultiArrayDimension(label="samples", size=rows.shape[0], stride=rows.size),
+                            MultiArrayDimension(label=",".join(TRUTH_COLUMNS), size=rows.shape[1],
+                                                stride=rows.shape[1])]
+            m.data = rows.reshape(-1).tolist()
+            self.truth_pub.publish(m)
+            self.published["/amb/truth/signals"].append(rows.copy())
+            js = JointState(name=["rotor", "left_inner_race"],
+                            velocity=[float(rows[-1, COLUMN["rotor_speed"]]),
+                                      float(rows[-1, COLUMN["left_inner_race_speed"]])])
+            js.header.stamp = stamp(tb)
+            self.js_pub.publish(js)
+            self.published["/amb/truth/joint_states"].append(tb)
+            self.clock_pub.publish(Clock(clock=stamp(tb)))
+            i0 = i1
+            if pace:
+                time.sleep(pace)
+        return self.published
