@@ -239,7 +239,7 @@ class BagWriter:
 # --------------------------------------------------------------------------------------------
 @dataclass
 class RecorderStatus:
-    state: str = "idle"           # idle | recording | closed | failed
+    state: str = "idle"           # idle | recording | closed | failing | failed
     bag: str = ""
     written: int = 0
     lost: int = 0
@@ -305,7 +305,7 @@ class BagRecorder:
     def _fail(self, exc: OSError):
         reason = {errno.ENOSPC: "disk full", errno.EFBIG: "file size limit reached",
                   errno.EDQUOT: "disk quota exceeded"}.get(exc.errno, exc.strerror or str(exc))
-        self.status.state = "failed"
+        self.status.state = "failing"         # refuse new messages while salvaging
         self.status.lost += 1
         self.status.error = (f"recording to {self._writer.dir} stopped: {reason} "
                              f"({exc.__class__.__name__}: {exc})")
@@ -317,6 +317,7 @@ class BagRecorder:
                                     f"into a readable bag")
         except Exception as err:  # noqa: BLE001 - report, never crash the node
             self.status.salvaged = f"salvage failed ({err}); run amb-bag-repair {self._writer.dir} later"
+        self.status.state = "failed"
         if self._on_error is not None:
             self._on_error(self.status)
 

@@ -195,6 +195,8 @@ class DaqSession:
         t_ns = message_time_ns(topic, msgtype, msg) if msg is not None else None
         if t_ns is None:
             t_ns = now_ns if now_ns is not None else (self.latest_ns or 0)
+        if self.recorder is not None and self.stop_at_ns is not None and t_ns > self.stop_at_ns:
+            self.stop_recording(reason="post-trigger window complete")
         outputs = []
         if topic == TRUTH_TOPIC:
             cols, rows = self.codec.batch(msg)

@@ -255,7 +255,11 @@ class DaqNode(Node):
         return cb
 
     def _log(self, level, text):
-        getattr(self.get_logger(), "error" if level == "error" else "info")(text)
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if level == "error":
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
 
     def _publish_status(self, status):
         self.status_pub.publish(String(data=json.dumps(status)))

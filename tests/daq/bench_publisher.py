@@ -27,8 +27,8 @@ def stamp(t: float) -> Time:
 
 
 class BenchPublisher(Node):
-    def __init__(self, name="fake_bench"):
-        super().__init__(name)
+    def __init__(self, name="fake_bench", context=None):
+        super().__init__(name, context=context)
         rel = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         self.truth_pub = self.create_publisher(Float64MultiArray, "/amb/truth/signals", rel)

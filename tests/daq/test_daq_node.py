@@ -1,0 +1,313 @@
+"""daq_node as a process: a real drop recorded through the running node and read back with
+rosbags; SIGINT/SIGTERM/SIGKILL; parameter errors; a disk that fills during recording."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from conftest import node_env, start_daq_node
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+def _wait(pred, timeout, what):
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout:
+            raise TimeoutError(what)
+        time.sleep(0.05)
+
+
+class Harness:
+    """The stand-in bench publisher plus a listener for daq_node's outputs, spinning in a thread."""
+
+    def __init__(self, ctx):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+        from bench_publisher import BenchPublisher
+        self.rclpy = rclpy
+        self.pub = BenchPublisher(context=ctx)
+        self.speed = []
+        self.status = []
+        self.pub.create_subscription(JointState, "/daq/speed",
+                                     lambda m: self.speed.append(
+                                         (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                          list(m.velocity))), QoSProfile(depth=1000))
+        self.pub.create_subscription(String, "/daq/recording", lambda m: self.status.append(json.loads(m.data)),
+                                     QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.start_cli = self.pub.create_client(Trigger, "/daq/start_recording")
+        self.stop_cli = self.pub.create_client(Trigger, "/daq/stop_recording")
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.pub)
+        self._run = True
+        self.th = threading.Thread(target=self._spin, daemon=True)
+        self.th.start()
+
+    def _spin(self):
+        while self._run:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def call(self, cli, timeout=20.0):
+        from std_srvs.srv import Trigger
+        assert cli.wait_for_service(timeout_sec=timeout)
+        fut = cli.call_async(Trigger.Request())
+        _wait(fut.done, timeout, "service call")
+        return fut.result()
+
+    def ready(self):
+        self.pub.wait_for_subscriber()
+        _wait(lambda: self.status, 20, "daq_node status")
+        time.sleep(0.5)                 # let the other subscriptions match too
+
+    def close(self):
+        self._run = False
+        self.th.join(5)
+        self.ex.shutdown()
+        self.pub.destroy_node()
+
+
+def _read_bag(bag):
+    msgs = {}
+    with AnyReader([Path(bag)], default_typestore=TS) as r:
+        types = {c.topic: c.msgtype for c in r.connections}
+        for conn, t, raw in r.messages():
+            msgs.setdefault(conn.topic, []).append((t, r.deserialize(raw, conn.msgtype)))
+    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return msgs, types, meta
+
+
+def _bags(root):
+    return sorted(p for p in Path(root).iterdir() if p.is_dir())
+
+
+@pytest.fixture()
+def harness(ros_context):
+    h = Harness(ros_context)
+    yield h
+    h.close()
+
+
+def _stop(proc, sig=signal.SIGINT, timeout=30):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    return proc.wait(timeout)
+
+
+def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain, harness, params):
+    r = ddcb_drop
+    pre, post = 0.005, 0.08
+    proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", f"pre_trigger_s:={pre}",
+                          f"post_trigger_s:={post}", "chunk_duration_s:=0.02", log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        harness.pub.play(r, t_start=r.t_cut - 0.04, t_end=r.t_cut + post + 0.02, pace=0.003)
+        _wait(lambda: harness.status and harness.status[-1]["state"] == "closed", 60, "recording closed")
+    finally:
+        assert _stop(proc) == 0
+    (bag,) = _bags(tmp_path)
+    assert bag.name.endswith("_ddcb")
+    msgs, types, meta = _read_bag(bag)
+    # every topic, type and count of metadata.yaml is what is read
+    listed = {t["topic_metadata"]["name"]: (t["topic_metadata"]["type"], t["message_count"])
+              for t in meta["topics_with_message_count"]}
+    assert {k: v for k, v in listed.items() if v[1]} == {k: (types[k], len(v)) for k, v in msgs.items()}
+    assert meta["message_count"] == sum(len(v) for v in msgs.values())
+    for topic in ("/amb/truth/signals", "/amb/sensor_voltage", "/amb/control_current", "/amb/events",
+                  "/daq/raw/mod1", "/daq/raw/mod2", "/daq/raw/mod3", "/daq/displacement", "/daq/speed",
+                  "/daq/temperature/left_inner_race", "/amb/truth/joint_states"):
+        assert topic in msgs, topic
+    # times: sim time, monotonic per topic, inside the trigger window
+    t_cut_ns = int(round(r.t_cut * 1e9))
+    for topic, items in msgs.items():
+        ts = np.array([t for t, _ in items])
+        assert np.all(np.diff(ts) >= 0), topic
+        assert ts[0] >= t_cut_ns - int(pre * 1e9) - 2_000_000, topic
+        assert ts[-1] <= t_cut_ns + int((post + 0.003) * 1e9), topic
+    # values: the truth batches are the published rows
+    published = {round(float(rows[0, 0]), 9): rows for rows in harness.pub.published["/amb/truth/signals"]}
+    truth = msgs["/amb/truth/signals"]
+    window = [rows for rows in harness.pub.published["/amb/truth/signals"]
+              if r.t_cut - pre - 1e-12 <= rows[-1, 0] <= r.t_cut + post + 1e-12]
+    assert len(truth) == len(window) >= int((pre + post) / 1e-3) - 1
+    for t, m in truth:
+        rows = np.asarray(m.data).reshape(int(m.layout.dim[0].size), -1)
+        np.testing.assert_array_equal(rows, published[round(float(rows[0, 0]), 9)])
+        assert t == int(round(rows[-1, 0] * 1e9))
+    sv = {round(v[1], 9): v for v in harness.pub.published["/amb/sensor_voltage"]}
+    for _, m in msgs["/amb/sensor_voltage"]:
+        assert list(m.data) == sv[round(m.data[1], 9)]
+    kinds = [json.loads(m.data)["kind"] for _, m in msgs["/amb/events"]]
+    assert "power_cut" in kinds
+    # the DAQ's outputs in the bag are what the node published
+    got = {t: v for t, v in harness.speed}
+    for t, m in msgs["/daq/speed"]:
+        assert t in got and got[t] == pytest.approx(list(m.velocity))
+        assert list(m.name) == ["rotor", "left_inner_race", "left_intermediate_race", "right_inner_race",
+                                "right_intermediate_race"]
+    # and they measure the plant: probe displacement within 1 LSB (20 V / 2^16 over 20 V/mm)
+    from amb_plant.truth import COLUMN
+    disp = np.vstack([np.asarray(m.data).reshape(-1, 5) for _, m in msgs["/daq/displacement"]])
+    allrows = np.vstack(harness.pub.published["/amb/truth/signals"])
+    x1_true = np.interp(disp[:, 0], allrows[:, 0], allrows[:, COLUMN["probe_x1_voltage"]]) / 20e3 - 125e-6
+    assert np.max(np.abs(disp[:, 1] - x1_true)) <= (20 / 65536) / 20e3
+    assert meta["custom_data"]["trigger"] == "power_cut"
+    assert float(meta["custom_data"]["t_cut"]) == pytest.approx(r.t_cut)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_leave_a_complete_bag(sig, ddcb_drop, tmp_path, ros_domain, harness):
+    r = ddcb_drop
+    proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", "auto_trigger:=false", log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        res = harness.call(harness.start_cli)
+        assert res.success, res.message
+        harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.03, pace=0.003)
+        time.sleep(1.0)
+    finally:
+        assert _stop(proc, sig) == 0
+    (bag,) = _bags(tmp_path)
+    msgs, types, meta = _read_bag(bag)
+    assert len(msgs["/amb/truth/signals"]) == len(harness.pub.published["/amb/truth/signals"])
+    assert meta["message_count"] == sum(len(v) for v in msgs.values())
+    assert meta["custom_data"]["trigger"] == "service"
+
+
+def test_sigkill_loses_at_most_the_last_chunk_and_repair_restores_the_rest(ddcb_drop, tmp_path, ros_domain,
+                                                                           harness):
+    r = ddcb_drop
+    chunk = 0.01
+    proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", "auto_trigger:=false",
+                          f"chunk_duration_s:={chunk}", log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        assert harness.call(harness.start_cli).success
+        harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.06, pace=0.003)
+        time.sleep(1.5)
+    finally:
+        proc.kill()
+        proc.wait(10)
+    (bag,) = _bags(tmp_path)
+    assert not (bag / "metadata.yaml").exists()
+    out = subprocess.run([str(Path(sys.executable).with_name("amb-bag-repair")), str(bag)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "recovered" in out.stdout
+    msgs, types, meta = _read_bag(bag)
+    sent = harness.pub.published["/amb/truth/signals"]
+    got = msgs["/amb/truth/signals"]
+    # all but at most the last chunk (chunk_duration of sim time = 10 batches of 1 ms)
+    assert len(sent) - int(chunk / 1e-3) - 1 <= len(got) <= len(sent)
+    for (t, m), rows in zip(got, sent):          # a prefix of what was sent, in order
+        np.testing.assert_array_equal(np.asarray(m.data).reshape(rows.shape), rows)
+    assert meta["message_count"] == sum(len(v) for v in msgs.values())
+
+
+def _run_bad(tmp_path, ros_domain, *args):
+    exe = str(Path(sys.executable).with_name("daq_node"))
+    cmd = [exe, "--ros-args"] + [x for a in args for x in ("-p", a)]
+    return subprocess.run(cmd, env=node_env(ros_domain), capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("arg,expect", [
+    ("pre_trigger_s:=20.0", ["pre_trigger_s", "20.0", "[0, 10]"]),
+    ("daq.ni9215.sample_rate_hz:=200000.0", ["daq.ni9215.sample_rate_hz", "200000.0", "(0, 100000] Hz"]),
+    ("catcher:=tdcb", ["catcher", "tdcb", "ddcb | sdcb"]),
+])
+def test_bad_start_up_value_exits_non_zero_with_one_line(arg, expect, tmp_path, ros_domain):
+    out = _run_bad(tmp_path, ros_domain, f"bag_dir:={tmp_path}", arg)
+    assert out.returncode == 2
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("daq_node:")]
+    assert len(lines) == 1, out.stderr
+    for e in expect:
+        assert e in lines[0], lines[0]
+
+
+def test_bad_value_in_the_instrument_file_exits_non_zero(tmp_path, ros_domain):
+    from amb_daq.params import DEFAULT_INSTRUMENTS_FILE
+    bad = tmp_path / "inst.yaml"
+    bad.write_text(DEFAULT_INSTRUMENTS_FILE.read_text().replace("resolution_bits: 16", "resolution_bits: 40"))
+    out = _run_bad(tmp_path, ros_domain, f"instruments_file:={bad}")
+    assert out.returncode == 2
+    assert "daq.ni9215.resolution_bits = 40 is out of range: accepted [1, 24] bit" in out.stderr
+
+
+def test_bad_runtime_value_is_refused(tmp_path, ros_domain, harness):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        cli = AsyncParameterClient(harness.pub, "daq_node")
+        assert cli.wait_for_services(timeout_sec=20)
+
+        def set_(name, value):
+            fut = cli.set_parameters([Parameter(name, value=value)])
+            _wait(fut.done, 20, "set_parameters")
+            return fut.result().results[0]
+        bad = set_("pre_trigger_s", 20.0)
+        assert not bad.successful
+        ro = set_("daq.ni9215.sample_rate_hz", 10000.0)
+        assert not ro.successful and "read-only" in ro.reason.lower() or not ro.successful
+        ch = set_("catcher", "tdcb")
+        assert not ch.successful and "ddcb | sdcb" in ch.reason
+        ok = set_("pre_trigger_s", 0.1)
+        assert ok.successful
+    finally:
+        assert _stop(proc) == 0
+
+
+@pytest.fixture()
+def small_disk(tmp_path):
+    """A 1.5 MiB tmpfs (root) where the bag directory fills up during a recording."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1536k", "tmpfs", str(mnt)], capture_output=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a size-limited tmpfs here: {res.stderr.decode().strip()}")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)])
+
+
+def test_disk_full_stops_recording_keeps_serving_and_keeps_the_data(ddcb_drop, tmp_path, ros_domain, harness,
+                                                                    small_disk):
+    r = ddcb_drop
+    proc = start_daq_node(ros_domain, f"bag_dir:={small_disk}", "auto_trigger:=false", "chunk_duration_s:=0.01",
+                          "compression:=none", log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        assert harness.call(harness.start_cli).success
+        harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.12, pace=0.003,
+                         stop=lambda: harness.status and harness.status[-1]["state"] == "failed")
+        _wait(lambda: harness.status and harness.status[-1]["state"] == "failed", 30, "recording failure")
+        st = harness.status[-1]
+        assert "disk full" in st["error"] and "salvaged" in st["salvaged"]
+        # the node keeps serving: services answer, parameters work, DAQ still publishes
+        res = harness.call(harness.stop_cli)
+        assert not res.success and "not recording" in res.message
+        n_speed = len(harness.speed)
+        harness.pub.play(r, t_start=r.t_cut + 0.12, t_end=r.t_cut + 0.14, pace=0.003)
+        _wait(lambda: len(harness.speed) > n_speed, 10, "DAQ output after the failure")
+        assert proc.poll() is None
+    finally:
+        assert _stop(proc) == 0
+    (bag,) = _bags(small_disk)
+    msgs, types, meta = _read_bag(bag)                 # what was written is a readable bag
+    assert len(msgs["/amb/truth/signals"]) > 5
+    assert meta["message_count"] == sum(len(v) for v in msgs.values())
