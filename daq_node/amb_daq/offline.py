@@ -31,7 +31,10 @@ def record_drop(result, bag_root="bags", catcher=None, instruments=None, batch=1
                          record_controller=False)
     s = DaqSession(result.params, inst, codec, opt)
     S = codec.ts.types["std_msgs/msg/String"]
-    events = sorted(result.events, key=lambda e: e.t)
+    events = [{"t": e.t, "kind": e.kind, "cb": e.cb, "detail": e.detail} for e in result.events]
+    if not any(e["kind"] == "power_cut" for e in events):   # the relay's cut, as sim_node reports it
+        events.append({"t": float(result.t_cut), "kind": "power_cut", "cb": -1, "detail": "run_drop"})
+    events.sort(key=lambda e: e["t"])
     ev_i = 0
     cols = list(TRUTH_COLUMNS)
     edges = np.arange(t[0], t[-1] + batch, batch)
@@ -41,9 +44,8 @@ def record_drop(result, bag_root="bags", catcher=None, instruments=None, batch=1
         if stop <= start:
             continue
         rows = result.truth[start:stop]
-        while ev_i < len(events) and events[ev_i].t <= t[stop - 1]:
-            ev = events[ev_i]
-            text = json.dumps({"t": ev.t, "kind": ev.kind, "cb": ev.cb, "detail": ev.detail})
+        while ev_i < len(events) and events[ev_i]["t"] <= t[stop - 1]:
+            text = json.dumps(events[ev_i])
             s.on_input("/amb/events", bytes(codec.ts.serialize_cdr(S(data=text), "std_msgs/msg/String")))
             ev_i += 1
         s.on_input("/amb/truth/signals", codec.multiarray(cols, rows))
@@ -52,4 +54,6 @@ def record_drop(result, bag_root="bags", catcher=None, instruments=None, batch=1
             progress(t[stop - 1] - t[0], t[-1] - t[0])
     bag = s.last_bag
     s.close()
+    if not bag:
+        raise RuntimeError("the run never reached its power cut: nothing was recorded")
     return bag
