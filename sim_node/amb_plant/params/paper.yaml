@@ -39,10 +39,12 @@ controller:
   tau_d_s: 7.0e-5                    # derivative filter time constant (s)
   amplifier_gain_A_per_V: 0.4        # G_a
   setpoint_V: 2.5                    # probe voltage of the centred rotor (eq. 1)
-  # ASSUMPTION: sample rate of the digital controller. tau_d = 70 us needs Ts well below it and the
-  # zero-order hold adds a lag of w*Ts/2: at 50 kHz that is 1.4 deg at 400 Hz, which keeps the
-  # equivalent stiffness and damping of eq. 4 within 4 % up to 400 Hz (tests/test_amb_loop.py).
-  sample_rate_hz: 50000.0
+  # ASSUMPTION: sample rate of the digital controller. tau_d = 70 us needs Ts well below it, and
+  # the zero-order hold adds a phase lag w*Ts/2 that raises the loop's stiffness: measured on the
+  # simulated loop at 400 Hz, k is +5.0 % off eq. 4 at 50 kHz and +2.5 % at 100 kHz
+  # (tests/physics/test_amb_loop.py). 100 kHz (Ts = 10 us = tau_d/7) keeps eq. 4 within 3 % at
+  # 50-400 Hz.
+  sample_rate_hz: 100000.0
   # ASSUMPTION: differential coils with bias I0 cannot drive a control current above I0 in
   # magnitude (one coil current would become negative): the amplifier saturates at |i_c| = I0.
   current_limit_A: 1.0
