@@ -18,7 +18,7 @@ _RPM_PER_RAD_S = 30.0 / math.pi
 _CST_PER_M2_S = 1.0e6
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def contact_normal_force(penetration, penetration_rate, stiffness, damping_factor):
     """Eq. 11: F_n = K_c delta^(10/9) (1 + c_f d(delta)/dt) for delta > 0, never negative (N).
 
@@ -31,7 +31,7 @@ def contact_normal_force(penetration, penetration_rate, stiffness, damping_facto
     return f if f > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def contact_potential(penetration, stiffness):
     """Elastic energy of eq. 11's spring, K_c delta^(19/9) / (19/9) (J), zero for delta <= 0."""
     if penetration <= 0.0:
@@ -39,7 +39,7 @@ def contact_potential(penetration, stiffness):
     return stiffness * penetration ** (19.0 / 9.0) * (9.0 / 19.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ball_load(approach, compliance_inner, compliance_outer, centrifugal, free_approach):
     """Inner-race load Q_i (N) of one ball, eqs. 18 and 20.
 
@@ -94,7 +94,7 @@ def ball_load_reference(approach, k_inner, k_outer, centrifugal):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cage_speeds(inner_race_speed, mid_race_speed, d_ball_i, d_pitch_i, d_ball_o, d_pitch_o):
     """Eq. 20: cage speeds (rad/s) of the inner and outer ball layers (pure rolling)."""
     w_ci = (inner_race_speed * (d_pitch_i - d_ball_i) + mid_race_speed * (d_pitch_i + d_ball_i)) / (
@@ -103,7 +103,7 @@ def cage_speeds(inner_race_speed, mid_race_speed, d_ball_i, d_pitch_i, d_ball_o,
     return w_ci, w_co
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def palmgren_torque(load, relative_speed, pitch_diameter, static_load_rating, f1, f0, viscosity_cst,
                     load_share):
     """Eq. 21: friction torque magnitude of one bearing, T = T_l + T_v (N m).

@@ -59,7 +59,7 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 5.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
     """State at t0 + theta*h from the step's stages (Shampine) or cubic Hermite (BS3)."""
     n = y0.shape[0]
@@ -85,7 +85,7 @@ def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
             out[i] = y0[i] + h * acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytmp, ftmp, aux, g,
               work, stats, which):
     _dense(theta, h, y0, y1, k, n_stages, dense, hermite, ytmp)
@@ -95,7 +95,7 @@ def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytm
     return g[which]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stages, err_order,
               hermite, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
               stats, max_steps):
@@ -273,14 +273,14 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stage
     return STATUS_REACHED, t, h, -1, out_n, out_next
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def evaluate(t, y, p, u, mode, dydt, aux):
     """One call of the model at (t, y): fills dydt and aux (for outputs and tests)."""
     work = np.zeros(WORK_SIZE)
     derivative(t, y, p, u, mode, dydt, aux, work)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def evaluate_batch(ts, ys, p, u, modes, auxs):
     """Auxiliary outputs for many states (rows of ys), each with its contact modes."""
     n = ys.shape[1]

@@ -1,0 +1,177 @@
+"""Benchmark of the plant (issue: sim_node physics). Prints what it measured; asserts nothing.
+
+1. Full model (DDCB, both catcher bearings, every ball, stick/slip), 0.5 s after the cut:
+   simulated seconds per wall second (one process, one core).
+2. numba: cold compile time (empty cache) and warm cache load, each in a fresh process.
+3. Our stepper vs scipy.integrate.solve_ivp (RK45, LSODA) driving the same compiled right-hand
+   side over the first 20 ms after the cut, same rtol and atol vector, same event handling.
+4. Our stepper vs solve_ivp(RK45) with the right-hand side as plain Python/numpy
+   (NUMBA_DISABLE_JIT=1, in a subprocess) over the same 20 ms.
+
+Usage: python bench/bench_physics.py [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+WINDOW = 0.02
+
+
+def _pin_one_core():
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    except (AttributeError, OSError):
+        pass
+
+
+def state_at_cut(catcher="ddcb", seed=1):
+    """A plant levitated at 200 Hz and cut at the lowest orbit point (as amb-drop does)."""
+    from amb_plant import load_parameters
+    from amb_plant.scenario import levitate, prepare_levitated
+    params = load_parameters()
+    plant, ctrl = prepare_levitated(params, catcher, seed)
+    levitate(plant, ctrl, params.simulation.levitation)
+    ctrl.relay.request_cut()
+    while ctrl.relay.state != "cut":
+        ctrl.step(plant)
+        if ctrl.relay.state == "cut":
+            break
+        plant.advance(plant.t + ctrl.sample_time)
+    return params, plant
+
+
+def ours(plant, duration):
+    stats0 = plant.stats.copy()
+    t0 = plant.t
+    w = time.perf_counter()
+    plant.advance(t0 + duration)
+    wall = time.perf_counter() - w
+    d = plant.stats - stats0
+    return wall, int(d[0]), int(d[1]), len(plant.events)
+
+
+def scipy_drive(plant, duration, method):
+    """solve_ivp on the compiled derivative with the plant's event functions and mode logic."""
+    from scipy.integrate import solve_ivp
+
+    from amb_plant.integrate import stepper as S
+    from amb_plant.model import layout as L
+    from amb_plant.model.rhs import event_values
+    p, u = plant.p, plant.u
+    dydt = np.empty(L.N_STATE)
+    aux = np.empty(L.N_AUX)
+    g = np.empty(L.N_EVENT)
+    counter = [0]
+
+    def fun(t, y):
+        counter[0] += 1
+        S.evaluate(t, y, p, u, plant.mode, dydt, aux)
+        return dydt.copy()
+
+    def make_event(i):
+        def ev(t, y):
+            S.evaluate(t, y, p, u, plant.mode, dydt, aux)
+            event_values(y, p, plant.mode, aux, g)
+            return g[i]
+        ev.terminal = True
+        ev.direction = -1
+        return ev
+    events = [make_event(i) for i in range(L.N_EVENT)]
+    t, t_end = plant.t, plant.t + duration
+    n_events = 0
+    w = time.perf_counter()
+    while t < t_end:
+        sol = solve_ivp(fun, (t, t_end), plant.y, method=method, rtol=plant.rtol, atol=plant.atol, events=events)
+        if sol.status == -1:
+            raise RuntimeError(sol.message)
+        t = sol.t[-1]
+        plant.set_state(sol.y[:, -1])
+        plant.t = t
+        fired = [i for i, te in enumerate(sol.t_events) if len(te)]
+        if sol.status == 1 and fired:
+            n_events += 1
+            plant._handle_event(fired[0])
+    return time.perf_counter() - w, counter[0], n_events
+
+
+def _subprocess(code, env_extra):
+    env = dict(os.environ, **env_extra)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+_TIMING_CODE = r"""
+import json, time
+t0 = time.perf_counter()
+import numpy as np
+from amb_plant import load_parameters, Plant
+p = load_parameters()
+plant = Plant(p, 'ddcb', seed=1)
+plant.set_input(np.zeros(4), np.zeros(4))
+t1 = time.perf_counter()
+plant.advance(1e-4)
+plant.outputs()
+t2 = time.perf_counter()
+print(json.dumps({'import_s': t1 - t0, 'first_call_s': t2 - t1}))
+"""
+
+_PLAIN_CODE = r"""
+import json, sys
+sys.path.insert(0, %r)
+import bench_physics as b
+params, plant = b.state_at_cut()
+wall, evals, events = b.scipy_drive(plant, %r, 'RK45')
+print(json.dumps({'wall_s': wall, 'rhs_evals': evals, 'events': events}))
+"""
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="0.1 s drop instead of 0.5 s, skip the plain-Python run")
+    args = ap.parse_args(argv)
+    _pin_one_core()
+    print("== bench_physics: plant (one core) ==")
+
+    with tempfile.TemporaryDirectory() as cold:
+        c = _subprocess(_TIMING_CODE, {"NUMBA_CACHE_DIR": cold})
+        print(f"numba cold compile (empty cache): first call {c['first_call_s']:.1f} s (import {c['import_s']:.2f} s)")
+        w = _subprocess(_TIMING_CODE, {"NUMBA_CACHE_DIR": cold})
+        print(f"numba warm cache load: first call {w['first_call_s']:.2f} s (import {w['import_s']:.2f} s)"
+              f"   target <= 1 s")
+
+    duration = 0.1 if args.quick else 0.5
+    params, plant = state_at_cut()
+    wall, evals, steps, events = ours(plant, duration)
+    print(f"full model DDCB, {duration:.1f} s after the cut: {wall:.2f} s wall -> "
+          f"{duration / wall:.2f} simulated s per wall s  (target >= 1)   "
+          f"[{evals} rhs evals, {steps} steps, {events} events, {wall / evals * 1e6:.2f} us/eval]")
+
+    results = {}
+    for name in ("ours", "RK45", "LSODA"):
+        params, plant = state_at_cut()
+        if name == "ours":
+            wall, evals, _, events = ours(plant, WINDOW)
+        else:
+            wall, evals, events = scipy_drive(plant, WINDOW, name)
+        results[name] = wall
+        print(f"first {WINDOW * 1e3:.0f} ms after the cut, {name:5s} on the compiled rhs: {wall:.3f} s wall, "
+              f"{evals} rhs evals, {events} events")
+    print(f"speed-up vs solve_ivp RK45 (compiled rhs): {results['RK45'] / results['ours']:.1f}x   target >= 4x")
+    print(f"speed-up vs solve_ivp LSODA (compiled rhs): {results['LSODA'] / results['ours']:.1f}x")
+    if not args.quick:
+        here = os.path.dirname(os.path.abspath(__file__))
+        plain = _subprocess(_PLAIN_CODE % (here, WINDOW), {"NUMBA_DISABLE_JIT": "1"})
+        print(f"first {WINDOW * 1e3:.0f} ms, RK45 on the plain-Python rhs: {plain['wall_s']:.1f} s wall, "
+              f"{plain['rhs_evals']} rhs evals -> speed-up {plain['wall_s'] / results['ours']:.0f}x   target >= 100x")
+
+
+if __name__ == "__main__":
+    main()
