@@ -132,7 +132,7 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir, chunk_duration=0.2, chunk_wall_time=1.0, chunk_size=4 << 20,
-                 compression="zstd", custom_data=None):
+                 compression="zstd", custom_data=None, reserve_bytes=256 << 10):
         self.dir = Path(bag_dir)
         self.name = self.dir.name
         try:
@@ -142,9 +142,16 @@ class BagWriter:
         except OSError as exc:
             raise BagError(f"cannot create bag directory {self.dir}: {exc.strerror}") from None
         self.path = self.dir / f"{self.name}_0.mcap"
+        # disk space set aside for the summary and metadata.yaml: released when a write fails,
+        # so a bag that filled the disk can still be finished (salvaged) in place
+        self._reserve = self.dir / ".space_reserve"
         try:
+            with open(self._reserve, "wb") as f:
+                if reserve_bytes:
+                    os.posix_fallocate(f.fileno(), 0, int(reserve_bytes))
             self._file = open(self.path, "wb")
         except OSError as exc:
+            self.release_reserve()
             raise BagError(f"cannot create {self.path}: {exc.strerror}") from None
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
         if compression not in comp:
@@ -218,22 +225,33 @@ class BagWriter:
         self._writer.finish()
         self._file.close()
         self.closed = True
+        self.release_reserve()
         write_metadata_yaml(self.dir, info)
         return info
+
+    def release_reserve(self):
+        try:
+            self._reserve.unlink()
+        except OSError:
+            pass
 
     def abandon(self):
         """Drop the file handle without finishing (after a write error); the buffered tail is
         discarded, what was flushed stays on disk for :func:`amb_daq.repair.repair_bag`."""
         self.closed = True
         try:
+            # point the descriptor at /dev/null so the buffered tail goes nowhere, then close
             fd = self._file.fileno()
-            os.close(fd)
-        except OSError:
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, fd)
+            os.close(null)
+        except (OSError, ValueError):
             pass
         try:
             self._file.close()
         except (OSError, ValueError):
             pass
+        self.release_reserve()
 
 
 # --------------------------------------------------------------------------------------------

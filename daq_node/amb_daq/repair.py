@@ -181,6 +181,10 @@ def repair_bag(bag_dir, backup: bool = True) -> RepairReport:
     """Make ``bag_dir`` a complete, readable bag (see the module docstring)."""
     bag_dir = Path(bag_dir)
     path = _mcap_file(bag_dir)
+    try:
+        (bag_dir / ".space_reserve").unlink()      # the dead recorder's disk reserve
+    except OSError:
+        pass
     complete = _is_complete(path)
     if complete:
         return _metadata_from_complete(bag_dir, path)

@@ -311,3 +311,18 @@ def test_disk_full_stops_recording_keeps_serving_and_keeps_the_data(ddcb_drop, t
     msgs, types, meta = _read_bag(bag)                 # what was written is a readable bag
     assert len(msgs["/amb/truth/signals"]) > 5
     assert meta["message_count"] == sum(len(v) for v in msgs.values())
+
+
+def test_unwritable_bag_directory_is_refused_and_the_node_keeps_serving(tmp_path, ros_domain, harness):
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("a file where the bag directory should go")
+    proc = start_daq_node(ros_domain, f"bag_dir:={blocker}", "auto_trigger:=false", log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        res = harness.call(harness.start_cli)
+        assert not res.success and "cannot create bag directory" in res.message
+        res = harness.call(harness.stop_cli)
+        assert not res.success and "not recording" in res.message
+        assert proc.poll() is None
+    finally:
+        assert _stop(proc) == 0
