@@ -8,10 +8,10 @@
 daq:
   ni9215:
     # Three NI-9215 boards, 4 simultaneously sampled channels each, +-10 V, 16 bit, <= 100 kS/s/ch.
-    # ASSUMPTION: 50 kS/s per channel, the plant's control rate, so every sample of the probes the
-    # controller sees is also logged; raise to 100 kS/s (signals interpolated linearly between
-    # plant samples).
-    sample_rate_hz: 50000.0
+    # ASSUMPTION: the board's maximum, 100 kS/s per channel, which is also the plant's control
+    # rate (controller.sample_rate_hz), so every probe sample the controller sees is logged. At
+    # other rates the signals are interpolated linearly between plant samples.
+    sample_rate_hz: 100000.0
     range_V: 10.0                    # input range +-10 V (NI-9215 data sheet)
     resolution_bits: 16              # SAR ADC, codes -32768..32767
     noise_rms_mV: 0.0                # ASSUMPTION: ADC input noise off (data sheet: ~1 LSB)
