@@ -27,6 +27,8 @@ setup(
     entry_points={
         "console_scripts": [
             "amb-drop = amb_plant.cli:main",
+            "sim_node = sim_node.sim:main",
+            "amb-bench = sim_node.bringup:main",
         ],
     },
 )

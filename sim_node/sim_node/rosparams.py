@@ -123,9 +123,12 @@ def declare(node, specs: list[Spec]) -> dict:
         if spec.kind is list:
             default = list(default)
             # an empty list has no type for rclpy: declare the type, then the value
-            if raw is None and not default:
-                node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY, spec.descriptor())
-                values[spec.name] = []
+            if not default:
+                try:
+                    p = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY, spec.descriptor())
+                except Exception as exc:
+                    raise StartupError(f"parameter '{spec.name}': {exc}; {spec.accepted()}") from None
+                values[spec.name] = list(p.value) if p.value is not None else []
                 continue
         try:
             p = node.declare_parameter(spec.name, default, spec.descriptor())
@@ -178,6 +181,8 @@ def physics_overrides(entries: list[str]) -> dict:
 
     out = {}
     for entry in entries:
+        if not entry.strip():
+            continue            # [""] is how a ROS parameters file spells an empty list
         if "=" not in entry:
             raise StartupError(f"parameter 'physics_overrides' entry {entry!r} is not accepted: "
                                f"expected 'yaml.key=value', e.g. 'contact.mu_dynamic=0.05'")

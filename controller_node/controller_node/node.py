@@ -1,0 +1,155 @@
+"""controller_node: the AMB controller as a separate process on the hardware-in-the-loop topics.
+
+For every sample on ``sensor_voltage`` ([k, t, v_x1, v_y1, v_x2, v_y2]) it runs the paper's
+discrete PID (amb_control, the code the embedded placement runs too), the amplifier with its
+saturation and the power relay, and answers on ``control_current``
+([k, t, i_x1, i_y1, i_x2, i_y2, zeta_x1, zeta_y1, zeta_x2, zeta_y2]).
+
+* A repeated k (the plant re-sending a sample during the start-up handshake) gets the same
+  answer again without running the PID twice, so the loop stays deterministic.
+* A k lower than the last one means a new plant session (sim_node restarted): the controller
+  resets (PID pre-loaded with the static current, power on).
+* Malformed samples are refused (no PID update), answered with the last command when their k is
+  readable, and counted on /diagnostics.
+* After a cut the controller keeps answering, with zeta = 0, until ``restore``.
+
+The hot loop runs in the main thread on its own wait set (never in an executor callback);
+services, parameters and diagnostics run in the executor thread.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from sim_node.controller_ros import ControllerServices
+from sim_node.rosparams import declare, load_physics, physics_specs
+
+
+class ControllerNode:
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.clock import Clock, ClockType
+        from rclpy.qos import QoSProfile
+        from std_msgs.msg import Float64MultiArray
+
+        from sim_node import lockstep as LS
+
+        self.node = node
+        self.log = node.get_logger()
+        self.LS = LS
+        values = declare(node, physics_specs())
+        self.params = load_physics(values)
+        self.services = ControllerServices(node, self.params, callback_group=ReentrantCallbackGroup())
+        self.core = self.services.core
+        self.rate = float(self.services.values["sample_rate_hz"])
+        self.Float64MultiArray = Float64MultiArray
+        self.inbox = LS.Inbox(node, Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
+        self.pub = node.create_publisher(Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
+        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self.stop_requested = False
+        self.last_reply: list | None = None
+        self.stats = dict(samples=0, duplicates=0, refused=0, last_refusal="", sessions=0, rate_mismatch="",
+                          last_sample_wall=None, rate=0.0)
+        self._mark = (time.monotonic(), 0)
+        self.diag_timer = node.create_timer(1.0, self.publish_diagnostics,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.log.info(f"controller ready: {self.rate:g} Hz, Kp={self.core.gains.kp:g} Ki={self.core.gains.ki:g} "
+                      f"Kd={self.core.gains.kd:g} tau_d={self.core.gains.tau_d:g} s, G_a="
+                      f"{self.core.gains.amplifier_gain:g} A/V, |i_c| <= {self.core.gains.current_limit:g} A")
+
+    def publish_diagnostics(self):
+        from builtin_interfaces.msg import Time
+        from sim_node import diagnostics as D
+        st = self.stats
+        now = time.monotonic()
+        t0, n0 = self._mark
+        st["rate"] = (st["samples"] - n0) / max(now - t0, 1e-9)
+        self._mark = (now, st["samples"])
+        core = self.core
+        with core.lock:
+            state, lev, radius, t = core.state, core.monitor.levitated, core.monitor.last_radius, core.last_t
+        silent = None if st["last_sample_wall"] is None else now - st["last_sample_wall"]
+        if st["rate_mismatch"]:
+            level, message = D.WARN, st["rate_mismatch"]
+        elif st["refused"]:
+            level, message = D.WARN, f"{st['refused']} sensor samples refused: {st['last_refusal']}"
+        elif silent is None:
+            level, message = D.WARN, "no sensor samples yet"
+        elif silent > 2.0:
+            level, message = D.WARN, f"no sensor samples for {silent:.1f} s"
+        else:
+            level, message = D.OK, f"power {state}, {'levitated' if lev else 'not levitated'}"
+        values = dict(power=state, levitated=lev, orbit_radius_um=radius * 1e6 if not math.isnan(radius) else "n/a",
+                      sim_time_s=t, samples=st["samples"], samples_per_wall_s=st["rate"],
+                      duplicate_samples=st["duplicates"], refused_samples=st["refused"],
+                      last_refusal=st["last_refusal"], sessions=st["sessions"],
+                      seconds_since_last_sample="n/a" if silent is None else silent)
+        ns = 0 if math.isnan(t) else int(round(t * 1e9))
+        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        self.diag_pub.publish(D.array(stamp, [D.status("amb/controller_node: loop", level, message, values)]))
+
+    def run(self) -> int:
+        LS = self.LS
+        core = self.core
+        inbox = self.inbox
+        pub = self.pub
+        st = self.stats
+        msg_out = self.Float64MultiArray()
+        ts = 1.0 / self.rate
+        last_t = None
+        while not self.stop_requested:
+            msg = inbox.take(0.2)
+            if msg is None:
+                continue
+            st["last_sample_wall"] = time.monotonic()
+            data = msg.data
+            try:
+                k, t, volts = LS.check_sensor(data)
+            except LS.BadMessage as exc:
+                st["refused"] += 1
+                st["last_refusal"] = str(exc)
+                if st["refused"] <= 5:
+                    self.log.warn(f"refused sensor sample: {exc}")
+                kk = LS.sample_index_of(data)
+                if kk is not None and self.last_reply is not None:
+                    reply = list(self.last_reply)
+                    reply[0] = float(kk)
+                    msg_out.data = reply
+                    pub.publish(msg_out)
+                continue
+            with core.lock:
+                if self.last_reply is not None and k == int(self.last_reply[0]) and core.last_k == k:
+                    st["duplicates"] += 1
+                    reply = self.last_reply
+                else:
+                    if core.last_k is not None and k < core.last_k:
+                        st["sessions"] += 1
+                        self.log.info(f"sample index went back ({core.last_k} -> {k}): new plant session, "
+                                      f"controller reset")
+                        core.reset()
+                        last_t = None
+                    current, zeta = core.step(k, t, volts)
+                    reply = [float(k), t, *current.tolist(), *zeta.tolist()]
+                    self.last_reply = reply
+                    st["samples"] += 1
+            if last_t is not None and not st["rate_mismatch"]:
+                dt = t - last_t
+                if dt > 0 and abs(dt - ts) > 1e-3 * ts and k > 0:
+                    st["rate_mismatch"] = (f"plant samples every {dt * 1e6:.3f} us, controller configured for "
+                                           f"{ts * 1e6:.3f} us (sample_rate_hz = {self.rate:g})")
+                    self.log.warn(st["rate_mismatch"])
+            last_t = t
+            msg_out.data = reply
+            pub.publish(msg_out)
+        return 0
+
+
+def main(argv=None) -> int:
+    from sim_node.sim import run_node
+    sys.exit(run_node("controller_node", ControllerNode, argv))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,26 @@
+from setuptools import setup
+
+package_name = "controller_node"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="AMB bench developers",
+    maintainer_email="bench@example.invalid",
+    description="AMB controller node (discrete PID, amplifier, power relay, /amb/fail, /amb/restore) "
+                "on the bench's hardware-in-the-loop topics.",
+    license="Apache-2.0",
+    extras_require={"test": ["pytest"]},
+    entry_points={
+        "console_scripts": [
+            "controller_node = controller_node.node:main",
+        ],
+    },
+)

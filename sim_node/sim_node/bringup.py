@@ -1,0 +1,430 @@
+"""amb-bench: bring the bench up, trigger the drop, run the demo (no ROS install needed).
+
+    amb-bench up [--catcher sdcb] [--no-daq] [--set sim_node.seed=3] [--params FILE]
+    amb-bench fail          # == ros2 service call /amb/fail std_srvs/srv/Trigger
+    amb-bench restore       # == ros2 service call /amb/restore std_srvs/srv/Trigger
+    amb-bench demo          # DDCB then SDCB drop, two bags under bags/, then amb-analyze
+
+``up`` starts sim_node, controller_node and daq_node as separate processes in namespace ``amb``
+with one parameters file (``config/bench.yaml``, the paper's defaults), streams their logs with
+a ``[node]`` prefix and stops all of them on Ctrl-C (SIGINT, then SIGTERM, then SIGKILL after
+grace periods). If one node exits, it says which one, with its exit code and last error line,
+and stops the others. The launch file ``launch/bench.launch.py`` starts the same nodes with the
+same file for users with a ROS install.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+NODES = {
+    "sim_node": "sim_node.sim",
+    "controller_node": "controller_node.node",
+    "daq_node": "daq_node.node",
+}
+
+
+def default_params_file() -> Path:
+    """config/bench.yaml: the installed share/sim_node copy if ROS knows the package, else the source."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        p = Path(get_package_share_directory("sim_node")) / "config" / "bench.yaml"
+        if p.exists():
+            return p
+    except Exception:   # not in an ament prefix (plain venv): use the source tree
+        pass
+    return Path(__file__).resolve().parent.parent / "config" / "bench.yaml"
+
+
+def _module_available(module: str) -> bool:
+    import importlib.util
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+class NodeProcess:
+    """One node as a child process, its output streamed with a prefix."""
+
+    def __init__(self, name, cmd, env, out=None, keep=40):
+        self.name = name
+        self.cmd = cmd
+        self.out = out if out is not None else sys.stdout
+        self.tail: deque[str] = deque(maxlen=keep)
+        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     bufsize=1, start_new_session=True)
+        self._lock = threading.Lock()
+        self.reader = threading.Thread(target=self._pump, name=f"log-{name}", daemon=True)
+        self.reader.start()
+
+    def _pump(self):
+        for line in self.proc.stdout:
+            line = line.rstrip("\n")
+            self.tail.append(line)
+            if self.out is not False:
+                try:
+                    print(f"[{self.name}] {line}", file=self.out, flush=True)
+                except ValueError:      # output closed at interpreter exit
+                    return
+
+    def poll(self):
+        return self.proc.poll()
+
+    def signal(self, sig):
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+    def last_error(self) -> str:
+        for line in reversed(self.tail):
+            if line.strip():
+                return line.strip()
+        return "(no output)"
+
+
+class Bench:
+    """The bench's nodes as processes: :meth:`start`, :meth:`check`, :meth:`stop`.
+
+    ``sets`` maps 'node.param' -> value (ROS -p overrides for one node); ``nodes`` chooses which
+    nodes run (default the three). ``env`` adds environment variables (ROS_DOMAIN_ID, ...).
+    """
+
+    def __init__(self, params_file=None, sets=None, nodes=("sim_node", "controller_node", "daq_node"),
+                 env=None, out=None, namespace="/amb"):
+        self.params_file = Path(params_file) if params_file else default_params_file()
+        self.sets = dict(sets or {})
+        self.nodes = tuple(nodes)
+        self.env = {**os.environ, **(env or {})}
+        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.env["PYTHONUNBUFFERED"] = "1"
+        self.out = out
+        self.namespace = namespace
+        self.procs: dict[str, NodeProcess] = {}
+
+    def command(self, name) -> list[str]:
+        cmd = [sys.executable, "-m", NODES.get(name, name), "--ros-args", "-r", f"__ns:={self.namespace}",
+               "--params-file", str(self.params_file)]
+        for key, value in self.sets.items():
+            node, _, param = key.partition(".")
+            if node == name:
+                cmd += ["-p", f"{param}:={_ros_value(value)}"]
+        return cmd
+
+    def start(self) -> "Bench":
+        if not self.params_file.exists():
+            raise SystemExit(f"amb-bench: parameters file {self.params_file} does not exist")
+        for name in self.nodes:
+            if not _module_available(NODES.get(name, name)):
+                self.stop()
+                raise SystemExit(f"amb-bench: {name} is not installed (module {NODES.get(name, name)} not found)")
+            self.procs[name] = NodeProcess(name, self.command(name), self.env, self.out)
+        return self
+
+    def check(self):
+        """(name, exit code) of the first node that has exited, or None."""
+        for name, p in self.procs.items():
+            code = p.poll()
+            if code is not None:
+                return name, code
+        return None
+
+    def stop(self, grace=15.0) -> dict:
+        """SIGINT all, then SIGTERM, then SIGKILL; returns {name: exit code}."""
+        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                p.signal(sig)
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+                time.sleep(0.05)
+        for p in self.procs.values():
+            p.reader.join(timeout=2.0)
+        return {n: p.poll() for n, p in self.procs.items()}
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def _ros_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_ros_value(x) for x in v) + "]"
+    return str(v)
+
+
+def _parse_sets(items) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            raise SystemExit(f"amb-bench: --set {item!r} is not accepted: expected node.parameter=value, "
+                             f"e.g. sim_node.seed=3")
+        out[key] = value
+    return out
+
+
+# ---- service calls (the ros2 service call equivalent) -------------------------------------------
+class Client:
+    """A small rclpy node for the CLI: Trigger calls, topic watching."""
+
+    def __init__(self, name="amb_bench_cli", namespace="amb"):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        if not rclpy.ok():
+            rclpy.init(args=None)
+        self.rclpy = rclpy
+        self.node = Node(name, namespace=namespace)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def trigger(self, service: str, timeout: float = 120.0, wait_service: float = 60.0):
+        """(success, message) of a std_srvs/Trigger call; raises TimeoutError."""
+        from std_srvs.srv import Trigger
+        cli = self.node.create_client(Trigger, service)
+        try:
+            deadline = time.monotonic() + wait_service
+            while not cli.service_is_ready():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"service {self._full(service)} not available within {wait_service:g} s")
+                self.executor.spin_once(timeout_sec=0.1)
+            future = cli.call_async(Trigger.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"service {self._full(service)} did not answer within {timeout:g} s")
+                self.executor.spin_once(timeout_sec=0.1)
+            res = future.result()
+            return bool(res.success), res.message
+        finally:
+            self.node.destroy_client(cli)
+
+    def spin_for(self, seconds: float):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.1, max(deadline - time.monotonic(), 0.0)))
+
+    def _full(self, service):
+        ns = self.node.get_namespace().rstrip("/")
+        return service if service.startswith("/") else f"{ns}/{service}"
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        if self.rclpy.ok():
+            self.rclpy.shutdown()
+
+
+def cmd_trigger(service: str, args) -> int:
+    client = Client()
+    try:
+        ok, message = client.trigger(service, timeout=args.timeout, wait_service=args.wait)
+    except TimeoutError as exc:
+        print(f"amb-bench: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        client.close()
+    print(f"success: {str(ok).lower()}\nmessage: {message}")
+    return 0 if ok else 1
+
+
+# ---- up ------------------------------------------------------------------------------------------
+def cmd_up(args) -> int:
+    sets = _parse_sets(args.set)
+    if args.catcher:
+        sets["sim_node.catcher"] = args.catcher
+        sets["daq_node.catcher"] = args.catcher
+    nodes = ["sim_node", "controller_node"] + ([] if args.no_daq else ["daq_node"])
+    bench = Bench(args.params, sets, nodes)
+    stop = {"sig": None}
+
+    def on_signal(signum, _frame):
+        stop["sig"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    print(f"amb-bench: starting {', '.join(nodes)} in namespace /amb with {bench.params_file}", flush=True)
+    bench.start()
+    code = 0
+    while stop["sig"] is None:
+        ended = bench.check()
+        if ended is not None:
+            name, rc = ended
+            if rc == 0:
+                print(f"amb-bench: {name} finished (exit code 0); stopping the others", flush=True)
+            else:
+                print(f"amb-bench: {name} FAILED with exit code {rc}: {bench.procs[name].last_error()}; "
+                      f"stopping the others", file=sys.stderr, flush=True)
+                code = 1
+            break
+        time.sleep(0.1)
+    if stop["sig"] is not None:
+        print("amb-bench: stopping (Ctrl-C)", flush=True)
+    codes = bench.stop()
+    bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, None)}
+    print("amb-bench: stopped: " + ", ".join(f"{n} exit {c}" for n, c in codes.items()), flush=True)
+    return code or (1 if bad and stop["sig"] is None else 0)
+
+
+# ---- demo ----------------------------------------------------------------------------------------
+def run_recorded_drop(catcher, args, log=print) -> str:
+    """One bench run: up, wait for levitation, fail, wait for the DAQ's bag, down. Returns the bag."""
+    from std_msgs.msg import String
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    sets = {"sim_node.catcher": catcher, "sim_node.seed": args.seed, "daq_node.catcher": catcher,
+            "daq_node.bag_dir": str(Path(args.bags).resolve()), "daq_node.auto_trigger": True,
+            "daq_node.post_trigger_s": args.after_drop}
+    sets.update(_parse_sets(args.set))
+    bench = Bench(args.params, sets, ("sim_node", "controller_node", "daq_node"),
+                  out=sys.stdout if args.verbose else False)
+    client = None
+    try:
+        bench.start()
+        client = Client("amb_bench_demo")
+        status = {"last": None}
+        sim_t = {"t": 0.0}
+
+        def on_status(msg):
+            try:
+                status["last"] = json.loads(msg.data)
+            except ValueError:
+                pass
+
+        def on_diag(msg):
+            for s in msg.status:
+                if s.name.startswith("amb/sim_node"):
+                    for kv in s.values:
+                        if kv.key == "sim_time_s":
+                            sim_t["t"] = float(kv.value)
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        client.node.create_subscription(String, "/daq/recording", on_status, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        client.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+
+        def check():
+            ended = bench.check()
+            if ended is not None:
+                name, rc = ended
+                raise SystemExit(f"amb-bench demo: {name} exited with code {rc}: {bench.procs[name].last_error()}")
+
+        log(f"[{catcher}] bench up; waiting for steady levitation (restore answers once levitated)")
+        ok, message = client.trigger("restore", timeout=args.timeout)
+        check()
+        if not ok:
+            raise SystemExit(f"amb-bench demo: [{catcher}] the rotor did not levitate: {message}")
+        log(f"[{catcher}] restore: {message}")
+        deadline = time.monotonic() + 60.0
+        while status["last"] is None:
+            check()
+            if time.monotonic() > deadline:
+                raise SystemExit("amb-bench demo: daq_node published no recording status within 60 s")
+            client.spin_for(0.1)
+        ok, message = client.trigger("fail", timeout=args.timeout)
+        if not ok:
+            raise SystemExit(f"amb-bench demo: [{catcher}] fail refused: {message}")
+        log(f"[{catcher}] fail: {message}")
+        deadline = time.monotonic() + args.timeout
+        seen_recording = False
+        last_print = time.monotonic()
+        while True:
+            check()
+            st = status["last"] or {}
+            if st.get("recording"):
+                seen_recording = True
+            elif seen_recording or st.get("state") in ("closed", "failed"):
+                if st.get("state") == "closed" and st.get("bag"):
+                    log(f"[{catcher}] bag {st['bag']}: {st.get('written')} messages, {st.get('lost')} lost")
+                    return st["bag"]
+                if st.get("state") == "failed":
+                    raise SystemExit(f"amb-bench demo: [{catcher}] recording failed: {st.get('error')}")
+            if time.monotonic() > deadline:
+                raise SystemExit(f"amb-bench demo: [{catcher}] the recording did not finish within "
+                                 f"{args.timeout:g} s (wall clock)")
+            if time.monotonic() - last_print > 10.0:
+                last_print = time.monotonic()
+                log(f"[{catcher}] drop in progress: sim t = {sim_t['t']:.3f} s")
+            client.spin_for(0.2)
+    finally:
+        if client is not None:
+            client.close()
+        codes = bench.stop()
+        bad = {n: c for n, c in codes.items() if c not in (0, None)}
+        if bad:
+            print(f"amb-bench demo: [{catcher}] nodes ended with " +
+                  ", ".join(f"{n} exit {c}" for n, c in bad.items()), file=sys.stderr)
+
+
+def cmd_demo(args) -> int:
+    if not _module_available("daq_node.node"):
+        print("amb-bench demo: daq_node is not installed: the demo needs the DAQ node to record the bags "
+              "(make setup installs it)", file=sys.stderr)
+        return 2
+    import shutil
+    analyze = shutil.which("amb-analyze")
+    if analyze is None:
+        print("amb-bench demo: amb-analyze (the DAQ's report command) is not on PATH", file=sys.stderr)
+        return 2
+    Path(args.bags).mkdir(parents=True, exist_ok=True)
+    bags = {}
+    for catcher in ("ddcb", "sdcb"):
+        bags[catcher] = run_recorded_drop(catcher, args)
+    cmd = [analyze, bags["ddcb"], "--compare", bags["sdcb"]]
+    print("amb-bench demo: " + " ".join(cmd), flush=True)
+    rc = subprocess.call(cmd)
+    if rc != 0:
+        print(f"amb-bench demo: amb-analyze failed with exit code {rc}", file=sys.stderr)
+        return rc
+    print(f"amb-bench demo: done: bags {bags['ddcb']} and {bags['sdcb']}", flush=True)
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="amb-bench", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    up = sub.add_parser("up", help="start sim_node, controller_node and daq_node; Ctrl-C stops them")
+    up.add_argument("--params", help="ROS parameters file (default: sim_node config/bench.yaml)")
+    up.add_argument("--catcher", choices=("ddcb", "sdcb"))
+    up.add_argument("--no-daq", action="store_true", help="start only sim_node and controller_node")
+    up.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="parameter override for one node")
+    for name, help_ in (("fail", "cut the AMB power (/amb/fail)"), ("restore", "re-levitate (/amb/restore)")):
+        p = sub.add_parser(name, help=help_)
+        p.add_argument("--timeout", type=float, default=120.0, help="wall seconds to wait for the answer")
+        p.add_argument("--wait", type=float, default=30.0, help="wall seconds to wait for the service")
+    demo = sub.add_parser("demo", help="levitate, drop onto a DDCB then an SDCB, record two bags, analyse")
+    demo.add_argument("--bags", default="bags", help="bag directory (default bags/)")
+    demo.add_argument("--after-drop", type=float, default=0.5, help="recorded sim seconds after the cut")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--params", help="ROS parameters file (default: sim_node config/bench.yaml)")
+    demo.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE")
+    demo.add_argument("--timeout", type=float, default=1800.0, help="wall seconds allowed per step")
+    demo.add_argument("--verbose", action="store_true", help="stream the nodes' logs")
+    args = ap.parse_args(argv)
+    if args.cmd == "up":
+        return cmd_up(args)
+    if args.cmd in ("fail", "restore"):
+        return cmd_trigger(args.cmd, args)
+    return cmd_demo(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

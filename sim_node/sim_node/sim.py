@@ -1,0 +1,590 @@
+"""sim_node: the plant on the ROS graph, the bench's only clock.
+
+Lockstep (default, the PX4-SITL pattern), for every control sample k at t_k = k Ts:
+
+1. publish the probe voltages of sample k on ``sensor_voltage`` ([k, t, v_x1, v_y1, v_x2, v_y2]);
+2. wait (wall-clock timeout ``controller_timeout_s``) for the reply of sample k on
+   ``control_current``; stale replies (older k) are dropped, malformed ones refused (the last
+   good command is held) and reported on /diagnostics;
+3. hold that command (zero-order hold, optionally ``command_delay_samples`` late) and integrate
+   the plant to t_{k+1}.
+
+``/clock`` moves every ``clock_period_s`` of sim time. Free run (``mode: free_run``) paces sim
+time to ``real_time_factor`` x wall time and holds the latest command, whatever its k. With
+``controller_placement: embedded`` the same controller code runs in this process (no loop
+topics; ``fail``/``restore`` are served here). Besides the loop it publishes the truth: batches
+of :data:`amb_plant.truth.TRUTH_COLUMNS` rows (one per sample), joint states of the rotor and
+races, contact wrenches and journal positions per catcher bearing, and events.
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
+
+EXIT_OK, EXIT_STARTUP, EXIT_TIMEOUT, EXIT_PLANT = 0, 2, 3, 4
+
+
+def sim_specs(params):
+    from .rosparams import Spec, physics_specs
+
+    c = params.controller
+    return physics_specs() + [
+        Spec("catcher", str, "ddcb", "", "catcher bearing design: double-decker or single-decker",
+             choices=("ddcb", "sdcb"), read_only=True),
+        Spec("seed", int, 0, "", "seed of the unknowns (initial cage angles, rotor angle at start)",
+             0, 2 ** 31 - 1, read_only=True),
+        Spec("mode", str, "lockstep", "", "lockstep: wait for the command of every sample; free_run: pace "
+             "to the wall clock, hold the latest command", choices=("lockstep", "free_run"), read_only=True),
+        Spec("controller_placement", str, "external", "", "external: a controller node on the loop topics; "
+             "embedded: the same controller code in this process", choices=("external", "embedded"),
+             read_only=True),
+        Spec("sample_rate_hz", float, c.sample_rate, "Hz", "control sample rate: one sensor sample and one "
+             "command per period", 1e3, 1e6, read_only=True),
+        Spec("command_delay_samples", int, 0, "samples", "extra transport delay: command k acts from "
+             "t_(k+d)", 0, 100, read_only=True),
+        Spec("controller_timeout_s", float, 1.0, "s, wall clock", "lockstep: longest wait for the command "
+             "of one sample", 1e-3, 600.0),
+        Spec("startup_timeout_s", float, 120.0, "s, wall clock", "longest wait for the first command",
+             0.1, 3600.0, read_only=True),
+        Spec("timeout_action", str, "power_loss", "", "controller silent for controller_timeout_s: "
+             "power_loss = amplifier power lost (the rotor drops, the run goes on paced by "
+             "real_time_factor until the controller answers again); wait = keep waiting; shutdown = exit",
+             choices=("power_loss", "wait", "shutdown")),
+        Spec("real_time_factor", float, 0.02, "1", "free run and power-loss: sim seconds per wall second",
+             1e-5, 1.0),
+        Spec("clock_period_s", float, 1e-3, "s, sim time", "period of /clock", 1e-6, 1.0, read_only=True),
+        Spec("truth_period_s", float, 1e-3, "s, sim time", "period of the truth/signals batches (one row per "
+             "sample)", 1e-6, 1.0, read_only=True),
+        Spec("state_period_s", float, 1e-3, "s, sim time", "period of truth/joint_states, contact and "
+             "journal topics", 1e-6, 1.0, read_only=True),
+        Spec("duration_s", float, 0.0, "s, sim time", "stop after this sim time (0 = run until stopped)",
+             0.0, 1e6, read_only=True),
+        Spec("command_current_limit_A", float, 10.0, "A", "commands with a larger |current| are refused",
+             1e-3, 1e3),
+    ]
+
+
+class _Stop(Exception):
+    pass
+
+
+class SimNode:
+    """The node and its lockstep loop (run in the main thread by :meth:`run`)."""
+
+    def __init__(self, node):
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        from geometry_msgs.msg import PointStamped, WrenchStamped
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.clock import Clock as RosClock, ClockType
+        from rclpy.qos import QoSProfile
+
+        from amb_plant import Plant
+        from amb_plant.model import layout as L
+        from amb_plant.sensors import EddyCurrentProbes
+        from amb_plant.truth import TRUTH_COLUMNS, COLUMN
+        from amb_plant.integrate import stepper as S
+        from . import lockstep as LS
+        from .rosparams import declare, install_set_callback, load_physics, physics_specs
+
+        self.node = node
+        self.log = node.get_logger()
+        pre = declare(node, physics_specs())
+        self.params = load_physics(pre)
+        specs = sim_specs(self.params)[2:]
+        self.values = {**pre, **declare(node, specs)}
+        install_set_callback(node, specs, self.values.update)
+        v = self.values
+        self.L, self.S, self.LS, self.COLUMN = L, S, LS, COLUMN
+        self.Float64MultiArray, self.Clock, self.String = Float64MultiArray, Clock, String
+        self.JointState, self.WrenchStamped, self.PointStamped = JointState, WrenchStamped, PointStamped
+
+        self.rate = float(v["sample_rate_hz"])
+        self.ts = 1.0 / self.rate
+        self.catcher = v["catcher"]
+        self.mode = v["mode"]
+        self.embedded = v["controller_placement"] == "embedded"
+        self.delay = int(v["command_delay_samples"])
+        params = self.params
+        try:
+            self.plant = Plant(params, self.catcher, seed=int(v["seed"]))
+        except ValueError as exc:
+            from .rosparams import StartupError
+            raise StartupError(f"plant: {exc}") from None
+        self.plant.set_spin_speed(params.rotor.spin_speed)
+        # the same start as amb_plant.scenario.prepare_levitated: centred, spinning, random phase
+        rng = np.random.default_rng(int(v["seed"]) + 1_000_003)
+        self.plant.y[L.SPIN_ANGLE] = rng.uniform(0.0, 2 * math.pi)
+        self.probes = EddyCurrentProbes.from_params(params, self.ts, np.random.default_rng(int(v["seed"])))
+        self.rotor_radius = params.rotor.journal_radius
+
+        def every(period):
+            return max(1, int(round(period * self.rate)))
+        self.clock_every = every(v["clock_period_s"])
+        self.batch = every(v["truth_period_s"])
+        self.state_every = every(v["state_period_s"])
+        self.duration_k = int(round(v["duration_s"] * self.rate)) if v["duration_s"] > 0 else None
+
+        # ---- publishers ----------------------------------------------------------------------
+        self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+        self.truth_pub = node.create_publisher(Float64MultiArray, LS.TRUTH_SIGNALS_TOPIC, LS.TRUTH_QOS)
+        self.joint_pub = node.create_publisher(JointState, LS.JOINT_STATES_TOPIC, LS.TRUTH_QOS)
+        self.contact_pubs = [node.create_publisher(WrenchStamped, t, LS.TRUTH_QOS) for t in LS.CONTACT_TOPICS]
+        self.journal_pubs = [node.create_publisher(PointStamped, t, LS.TRUTH_QOS) for t in LS.JOURNAL_TOPICS]
+        self.event_pub = node.create_publisher(String, LS.EVENTS_TOPIC, LS.EVENTS_QOS)
+        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self.sensor_pub = self.inbox = None
+        self.controller = None
+        if self.embedded:
+            from .controller_ros import ControllerServices
+            self.controller = ControllerServices(node, params, sample_rate=self.rate,
+                                                 callback_group=ReentrantCallbackGroup())
+        else:
+            self.sensor_pub = node.create_publisher(Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
+            self.inbox = LS.Inbox(node, Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
+
+        # ---- truth batch layout (fixed) --------------------------------------------------------
+        self.columns = TRUTH_COLUMNS
+        self.truth_msg = Float64MultiArray()
+        self.truth_msg.layout.dim = [
+            MultiArrayDimension(label="samples", size=self.batch, stride=self.batch * len(TRUTH_COLUMNS)),
+            MultiArrayDimension(label=",".join(TRUTH_COLUMNS), size=len(TRUTH_COLUMNS), stride=len(TRUTH_COLUMNS)),
+        ]
+        n = self.batch
+        self.buf_t = np.zeros(n)
+        self.buf_y = np.zeros((n, L.N_STATE))
+        self.buf_u = np.zeros((n, L.N_INPUT))
+        self.buf_m = np.zeros((n, L.N_CB), dtype=np.int64)
+        self.buf_n = 0
+        self._dydt = np.zeros(L.N_STATE)
+
+        # ---- loop state ------------------------------------------------------------------------
+        self.stop_requested = False
+        self.k = 0
+        self.current = np.zeros(4)
+        self.zeta = np.ones(4)
+        self.pending: list[tuple[np.ndarray, np.ndarray]] = []
+        self.powered = True
+        self.cut_time: float | None = None
+        self.first_contact = [False, False]
+        self.n_events = 0
+        self.stats = dict(samples=0, timeouts=0, refused=0, stale=0, last_refusal="", integrator_failures=0,
+                          degraded=False, waiting_since=None, rate=0.0, started=None)
+        self._rate_mark = (time.monotonic(), 0)
+        self.diag_timer = node.create_timer(1.0, self.publish_diagnostics,
+                                            clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    # ---- helpers -------------------------------------------------------------------------------
+    def _stamp(self, t):
+        from builtin_interfaces.msg import Time
+        ns = int(round(t * 1e9))
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def event(self, kind: str, t: float, cb=None, detail: str = "") -> None:
+        msg = self.String()
+        msg.data = json.dumps({"t": t, "kind": kind, "cb": cb, "detail": detail})
+        self.event_pub.publish(msg)
+
+    def _plant_events(self):
+        events = self.plant.events
+        while self.n_events < len(events):
+            e = events[self.n_events]
+            self.n_events += 1
+            cb = None if e.cb < 0 else ("left", "right")[e.cb]
+            detail = e.detail
+            if e.kind == "contact" and cb is not None and self.cut_time is not None and not self.first_contact[e.cb]:
+                self.first_contact[e.cb] = True
+                detail = f"first contact after the power cut at t={self.cut_time:.6f} s; {detail}".rstrip("; ")
+            self.event(e.kind, e.t, cb, detail)
+
+    def _apply(self, current, zeta, t, k):
+        if self.delay:
+            self.pending.append((current, zeta))
+            if len(self.pending) > self.delay:
+                current, zeta = self.pending.pop(0)
+            else:
+                current, zeta = np.zeros(4), np.ones(4)
+        powered = bool(np.all(zeta == 1.0))
+        if powered != self.powered:
+            self.powered = powered
+            if not powered:
+                self.cut_time = t
+                self.first_contact = [False, False]
+                off = ",".join(a for a, z in zip(self.LS.AXES, zeta) if z == 0.0)
+                self.event("power_cut", t, None, f"amplifier power off on {off} from sample {k}")
+                self.log.info(f"power cut at t={t:.6f} s (sample {k})")
+            else:
+                self.event("restore", t, None, f"amplifier power on from sample {k}")
+                self.log.info(f"power restored at t={t:.6f} s (sample {k})")
+        self.current = np.asarray(current, dtype=float)
+        self.zeta = np.asarray(zeta, dtype=float)
+        self.plant.set_input(self.current, self.zeta)
+
+    def _record(self):
+        i = self.buf_n
+        p = self.plant
+        self.buf_t[i] = p.t
+        self.buf_y[i] = p.y
+        self.buf_u[i] = p.u
+        self.buf_m[i] = p.mode
+        self.buf_n = i + 1
+        if self.buf_n == self.batch:
+            self.flush_truth()
+
+    def _aux(self, i):
+        aux = np.empty(self.L.N_AUX)
+        self.S.evaluate(self.buf_t[i], self.buf_y[i], self.plant.p, self.buf_u[i], self.buf_m[i], self._dydt, aux)
+        return aux
+
+    def flush_truth(self):
+        from amb_plant.truth import truth_rows
+        n = self.buf_n
+        if n == 0:
+            return
+        aux = np.stack([self._aux(i) for i in range(n)])
+        rows = truth_rows(self.params, self.buf_t[:n], self.buf_y[:n], aux, self.buf_m[:n])
+        msg = self.truth_msg
+        msg.layout.dim[0].size = n
+        msg.layout.dim[0].stride = n * len(self.columns)
+        msg.data = rows.ravel().tolist()
+        self.truth_pub.publish(msg)
+        self.buf_n = 0
+
+    def publish_state(self):
+        from amb_plant.truth import truth_rows
+        i = self.buf_n - 1
+        if i < 0:
+            return
+        row = truth_rows(self.params, self.buf_t[i:i + 1], self.buf_y[i:i + 1], self._aux(i)[None, :],
+                         self.buf_m[i:i + 1])[0]
+        C = self.COLUMN
+        stamp = self._stamp(row[C["t"]])
+        js = self.JointState()
+        js.header.stamp = stamp
+        js.header.frame_id = "amb_rotor"
+        js.name = list(self.LS.JOINT_NAMES)
+        js.position = [row[C["rotor_angle"]]] + [row[C[f"{cb}_{r}_race_angle"]] for cb in ("left", "right")
+                                                 for r in ("inner", "intermediate")]
+        js.velocity = [row[C["rotor_speed"]]] + [row[C[f"{cb}_{r}_race_speed"]] for cb in ("left", "right")
+                                                 for r in ("inner", "intermediate")]
+        self.joint_pub.publish(js)
+        for j, cb in enumerate(("left", "right")):
+            w = self.WrenchStamped()
+            w.header.stamp = stamp
+            w.header.frame_id = f"cb_{cb}"
+            w.wrench.force.x = row[C[f"{cb}_contact_force_x"]]
+            w.wrench.force.y = row[C[f"{cb}_contact_force_y"]]
+            w.wrench.torque.z = -self.rotor_radius * row[C[f"{cb}_friction_force"]]
+            self.contact_pubs[j].publish(w)
+            pt = self.PointStamped()
+            pt.header.stamp = stamp
+            pt.header.frame_id = f"cb_{cb}"
+            pt.point.x = row[C[f"{cb}_journal_x"]]
+            pt.point.y = row[C[f"{cb}_journal_y"]]
+            self.journal_pubs[j].publish(pt)
+
+    def publish_clock(self, t):
+        msg = self.Clock()
+        msg.clock = self._stamp(t)
+        self.clock_pub.publish(msg)
+
+    def publish_diagnostics(self):
+        from . import diagnostics as D
+        st = self.stats
+        now = time.monotonic()
+        t0, n0 = self._rate_mark
+        if now > t0:
+            st["rate"] = (st["samples"] - n0) / (now - t0)
+        self._rate_mark = (now, st["samples"])
+        if st["integrator_failures"]:
+            level, message = D.ERROR, "integrator failure: the plant stopped"
+        elif st["degraded"]:
+            level, message = D.ERROR, "controller timed out: amplifier power lost, running paced"
+        elif st["waiting_since"] is not None:
+            level, message = D.WARN, f"waiting for the controller since {now - st['waiting_since']:.1f} s"
+        elif st["refused"]:
+            level, message = D.WARN, f"{st['refused']} commands refused: {st['last_refusal']}"
+        else:
+            level, message = D.OK, f"{self.mode} running"
+        t = self.k * self.ts
+        values = dict(mode=self.mode, placement="embedded" if self.embedded else "external", catcher=self.catcher,
+                      sample=self.k, sim_time_s=t, sample_rate_hz=self.rate, samples_per_wall_s=st["rate"],
+                      controller_timeouts=st["timeouts"], refused_commands=st["refused"],
+                      last_refusal=st["last_refusal"], stale_commands=st["stale"],
+                      integrator_failures=st["integrator_failures"], power="on" if self.powered else "off")
+        msg = D.array(self._stamp(t), [D.status("amb/sim_node: lockstep", level, message, values)])
+        self.diag_pub.publish(msg)
+
+    # ---- the loop ------------------------------------------------------------------------------
+    def _receive(self, k, timeout):
+        """The command for sample k: (current, zeta), 'refused' (hold) or None on timeout."""
+        LS = self.LS
+        deadline = time.monotonic() + timeout
+        limit = self.values["command_current_limit_A"]
+        while True:
+            remaining = deadline - time.monotonic()
+            msg = self.inbox.take(max(remaining, 0.0))
+            if self.stop_requested:
+                raise _Stop()
+            if msg is None:
+                return None
+            data = msg.data
+            try:
+                kk, _t, cur, zeta = LS.check_command(data, limit)
+            except LS.BadMessage as exc:
+                kk = LS.sample_index_of(data)
+                self.stats["refused"] += 1
+                self.stats["last_refusal"] = str(exc)
+                if self.stats["refused"] <= 5 or self.stats["refused"] % 1000 == 0:
+                    self.log.warn(f"refused command ({self.stats['refused']} so far): {exc}; holding the last "
+                                  f"good command")
+                if kk == k:
+                    return "refused"
+                continue
+            if kk == k:
+                return np.array(cur), np.array(zeta)
+            self.stats["stale"] += 1
+
+    def _publish_sensor(self, k, t, volts):
+        msg = self.Float64MultiArray()
+        msg.data = [float(k), t, volts[0], volts[1], volts[2], volts[3]]
+        self.sensor_pub.publish(msg)
+
+    def _handshake(self):
+        """Publish sample 0 until a controller answers it (discovery takes a moment)."""
+        t0 = time.monotonic()
+        timeout = self.values["startup_timeout_s"]
+        volts = self.probes.sample(self.plant.sensor_displacements()).tolist()
+        self.log.info("waiting for a controller on control_current (sample 0 repeated)")
+        self.publish_clock(0.0)
+        while time.monotonic() - t0 < timeout:
+            if self.stop_requested:
+                raise _Stop()
+            self._publish_sensor(0, 0.0, volts)
+            got = self._receive(0, 0.2)
+            if got is not None:
+                self.log.info(f"controller answered after {time.monotonic() - t0:.2f} s; lockstep at "
+                              f"{self.rate:g} Hz")
+                return volts, got
+        raise TimeoutError(f"no controller answered on control_current within startup_timeout_s = "
+                           f"{timeout:g} s")
+
+    def warm_up(self):
+        """Compile the model (numba, cached on disk) before the loop starts."""
+        from amb_plant import Plant
+        p = Plant(self.params, self.catcher, seed=0)
+        p.set_spin_speed(self.params.rotor.spin_speed)
+        p.advance(self.ts)
+        p.outputs()
+
+    def run(self) -> int:
+        self.warm_up()
+        self.stats["started"] = time.monotonic()
+        self.event("start", 0.0, None, f"catcher={self.catcher} seed={self.values['seed']} mode={self.mode} "
+                                       f"placement={self.values['controller_placement']} "
+                                       f"sample_rate_hz={self.rate:g}")
+        try:
+            return self._loop()
+        except _Stop:
+            self.flush_truth()
+            return EXIT_OK
+
+    def _loop(self) -> int:
+        plant, ts = self.plant, self.ts
+        LS = self.LS
+        first = None
+        if not self.embedded and self.mode == "lockstep":
+            first = self._handshake()
+        wall0 = time.monotonic()
+        k = 0
+        degraded_at = None
+        while True:
+            if self.stop_requested:
+                raise _Stop()
+            self.k = k
+            t = k * ts
+            if self.duration_k is not None and k >= self.duration_k:
+                self.flush_truth()
+                self.log.info(f"duration reached at t={t:.6f} s")
+                return EXIT_OK
+            if first is not None:
+                volts, got = first
+                first = None
+            else:
+                volts = self.probes.sample(plant.sensor_displacements()).tolist()
+                got = None
+            if k % self.clock_every == 0:
+                self.publish_clock(t)
+            if self.embedded:
+                core = self.controller.core
+                with core.lock:
+                    cur, zeta = core.step(k, t, volts)
+                got = (cur, zeta)
+                if self.mode == "free_run":
+                    self._pace(wall0, t)
+            elif self.mode == "lockstep" and degraded_at is None:
+                if got is None:
+                    self._publish_sensor(k, t, volts)
+                    got = self._receive(k, self.values["controller_timeout_s"])
+                while got is None:
+                    self.stats["timeouts"] += 1
+                    action = self.values["timeout_action"]
+                    msg = (f"controller silent for controller_timeout_s = {self.values['controller_timeout_s']:g} s "
+                           f"at sample {k} (t={t:.6f} s)")
+                    if action == "shutdown":
+                        self.event("controller_timeout", t, None, msg + "; shutting down")
+                        self.publish_diagnostics()
+                        raise TimeoutError(msg + "; timeout_action = shutdown")
+                    if action == "wait":
+                        if self.stats["waiting_since"] is None:
+                            self.stats["waiting_since"] = time.monotonic()
+                            self.event("controller_timeout", t, None, msg + "; waiting")
+                            self.log.warn(msg + "; waiting (timeout_action = wait)")
+                        self._publish_sensor(k, t, volts)
+                        got = self._receive(k, self.values["controller_timeout_s"])
+                        continue
+                    # power_loss: what a real rig sees when its controller dies
+                    self.event("controller_timeout", t, None, msg + "; amplifier power lost")
+                    self.log.error(msg + "; treating it as amplifier power loss (timeout_action = power_loss)")
+                    degraded_at = k
+                    self.stats["degraded"] = True
+                    self.publish_diagnostics()
+                    got = (np.zeros(4), np.zeros(4))
+                    wall0 = time.monotonic() - t / self.values["real_time_factor"]
+                self.stats["waiting_since"] = None
+            else:
+                # free run, or lockstep after a controller timeout: publish, take what has arrived
+                self._publish_sensor(k, t, volts)
+                got = self._drain(k, degraded_at)
+                if degraded_at is not None and got is not None and got != "refused":
+                    self.log.info(f"controller answers again at sample {k}: back to lockstep")
+                    self.event("controller_recovered", t, None, f"command received at sample {k}")
+                    degraded_at = None
+                    self.stats["degraded"] = False
+                elif degraded_at is not None:
+                    got = (np.zeros(4), np.zeros(4))
+                self._pace(wall0, t)
+            if got is not None and got != "refused":
+                self._apply(got[0], got[1], t, k)
+            self._record()
+            if k % self.state_every == 0:
+                self.publish_state()
+            try:
+                plant.advance((k + 1) * ts)
+            except Exception as exc:        # PlantError, or a bad state from a bad input
+                self.stats["integrator_failures"] += 1
+                self.flush_truth()
+                self._plant_events()
+                self.event("integrator_failure", plant.t, None, str(exc))
+                self.publish_diagnostics()
+                raise
+            if len(plant.events) != self.n_events:
+                self._plant_events()
+            k += 1
+            self.stats["samples"] = k
+
+    def _drain(self, k, degraded_at):
+        """Latest valid command queued (free run / degraded); None if none arrived."""
+        LS = self.LS
+        latest = None
+        limit = self.values["command_current_limit_A"]
+        while True:
+            msg = self.inbox.poll()
+            if msg is None:
+                return latest
+            try:
+                kk, _t, cur, zeta = LS.check_command(msg.data, limit)
+            except LS.BadMessage as exc:
+                self.stats["refused"] += 1
+                self.stats["last_refusal"] = str(exc)
+                continue
+            if degraded_at is not None and kk < degraded_at:
+                continue
+            latest = (np.array(cur), np.array(zeta))
+
+    def _pace(self, wall0, t):
+        target = wall0 + t / self.values["real_time_factor"]
+        delay = target - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+
+def run_node(node_name: str, factory, argv=None) -> int:
+    """Shared main(): init rclpy, build the node, spin services in a thread, run, exit cleanly.
+
+    ``factory(node)`` returns an object with ``run() -> int`` (blocking) and ``stop_requested``.
+    Bad parameters: one line on stderr, exit code 2.
+    """
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    from .lockstep import NAMESPACE as LS_NAMESPACE
+    from .rosparams import StartupError
+
+    args = sys.argv if argv is None else argv
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    app = None
+    code = EXIT_OK
+
+    def on_signal(signum, frame):
+        if app is not None:
+            app.stop_requested = True
+            inbox = getattr(app, "inbox", None)
+            if inbox is not None:
+                inbox.stopped = True
+        else:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    executor = None
+    spinner = None
+    try:
+        node = Node(node_name, namespace=LS_NAMESPACE)
+        try:
+            app = factory(node)
+        except StartupError as exc:
+            print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
+            return EXIT_STARTUP
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        spinner = threading.Thread(target=executor.spin, name="executor", daemon=True)
+        spinner.start()
+        code = app.run()
+    except KeyboardInterrupt:
+        code = EXIT_OK
+    except TimeoutError as exc:
+        print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
+        code = EXIT_TIMEOUT
+    except RuntimeError as exc:
+        print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
+        code = EXIT_PLANT
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+def main(argv=None) -> int:
+    sys.exit(run_node("sim_node", SimNode, argv))
+
+
+if __name__ == "__main__":
+    main()
