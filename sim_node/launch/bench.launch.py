@@ -1,0 +1,42 @@
+"""The bench for users with a ROS 2 Jazzy install: the nodes amb-bench up starts, same parameters.
+
+    ros2 launch sim_node bench.launch.py                      # DDCB, lockstep, paper defaults
+    ros2 launch sim_node bench.launch.py catcher:=sdcb daq:=false
+    ros2 service call /amb/fail std_srvs/srv/Trigger
+
+Arguments: params_file (default: the installed config/bench.yaml), catcher (ddcb | sdcb),
+daq (true | false). Ctrl-C stops every node (launch sends SIGINT to each).
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
+from launch.conditions import IfCondition
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    default_params = os.path.join(get_package_share_directory("sim_node"), "config", "bench.yaml")
+    params_file = LaunchConfiguration("params_file")
+    catcher = LaunchConfiguration("catcher")
+    sim = Node(package="sim_node", executable="sim_node", name="sim_node", namespace="amb", output="screen",
+               parameters=[params_file, {"catcher": catcher}])
+    controller = Node(package="controller_node", executable="controller_node", name="controller_node",
+                      namespace="amb", output="screen", parameters=[params_file])
+    daq = Node(package="daq_node", executable="daq_node", name="daq_node", namespace="amb", output="screen",
+               parameters=[params_file, {"catcher": catcher}], condition=IfCondition(LaunchConfiguration("daq")))
+    # like amb-bench up: when one node ends, stop the others
+    stop_all = [RegisterEventHandler(OnProcessExit(target_action=action, on_exit=[
+        EmitEvent(event=Shutdown(reason=f"{name} exited"))])) for name, action in
+        (("sim_node", sim), ("controller_node", controller))]
+    return LaunchDescription([
+        DeclareLaunchArgument("params_file", default_value=default_params,
+                              description="ROS parameters file of the three nodes"),
+        DeclareLaunchArgument("catcher", default_value="ddcb", description="catcher bearing: ddcb | sdcb"),
+        DeclareLaunchArgument("daq", default_value="true", description="start daq_node (recording)"),
+        sim, controller, daq, *stop_all,
+    ])
