@@ -24,100 +24,76 @@ from typing import Mapping
 
 import numpy as np
 
-#: The paper's reported values (MODEL.md section 10), for the report's "paper" column.
-PAPER = {
-    "orbit_angular_range_deg": {"ddcb": 120.0, "sdcb": 270.0},
-    "ratio_peak_journal_radius": 0.70,          # "vibration amplitude ~30 % lower with DDCB"
-    "ratio_peak_contact_force": (0.70, 0.80),   # "maximum contact force 20-30 % lower"
-    "inner_race_spin_up_s": {"sim": 0.06, "experiment": 0.04},
-    "intermediate_race_spin_up_s": {"sim": 0.2, "experiment": 0.15},
-    "intermediate_to_inner_speed_ratio": 0.17,
-    "ratio_rub_heat_0_2s": 0.75,
-    "ratio_max_temperature_rise": 0.50,         # experiment
-}
+from amb_plant import metrics as plant_metrics
+from amb_plant.metrics import PAPER  # noqa: F401  (the paper's values: one definition)
+
+# The computations are amb_plant.metrics' (one implementation for amb-drop and amb-analyze);
+# this module only adapts them to absolute times with a cut time and to nan for "not there".
 
 
-def _window(t, t_cut, start, end):
-    t = np.asarray(t, dtype=float)
-    return (t >= t_cut + start) & (t <= t_cut + end)
+def _nan(v):
+    return math.nan if v is None else float(v)
+
+
+def _rel(t, t_cut):
+    return np.asarray(t, dtype=float) - t_cut
 
 
 def peak_contact_force(t, normal_force, t_cut, window=(0.0, 0.2)):
     """(peak F_n in N, its time after the cut in s) within ``window`` after the cut."""
-    m = _window(t, t_cut, *window)
+    tr = _rel(t, t_cut)
+    f = np.asarray(normal_force, dtype=float)
+    m = (tr >= window[0]) & (tr <= window[1])
     if not m.any():
         return math.nan, math.nan
-    f = np.asarray(normal_force, dtype=float)[m]
-    i = int(np.argmax(f))
-    return float(f[i]), float(np.asarray(t)[m][i] - t_cut)
+    i = int(np.argmax(np.where(m, f, -np.inf)))
+    return _nan(plant_metrics.peak(tr, f, *window)), float(tr[i])
 
 
 def peak_journal_radius(t, x, y, t_cut, after=0.01, end=math.inf):
     """Max journal-centre radius (m) from ``after`` s after the cut to ``end``."""
-    m = _window(t, t_cut, after, end)
-    if not m.any():
-        return math.nan
-    return float(np.max(np.hypot(np.asarray(x)[m], np.asarray(y)[m])))
+    return _nan(plant_metrics.peak(_rel(t, t_cut), np.hypot(np.asarray(x), np.asarray(y)), after, end))
 
 
 def orbit_angular_range(t, x, y, normal_force, t_cut, window=(0.0, 0.2)):
     """Angular range (deg) of the journal positions in contact (F_n > 0) within ``window``."""
-    m = _window(t, t_cut, *window) & (np.asarray(normal_force) > 0)
-    if m.sum() < 2:
-        return 0.0
-    ang = np.sort(np.mod(np.arctan2(np.asarray(y)[m], np.asarray(x)[m]), 2 * math.pi))
-    gaps = np.diff(np.concatenate((ang, [ang[0] + 2 * math.pi])))
-    return float(math.degrees(2 * math.pi - gaps.max()))
+    v = plant_metrics.orbit_angular_range_deg(_rel(t, t_cut), np.asarray(x), np.asarray(y),
+                                              np.asarray(normal_force) > 0, *window)
+    return 0.0 if v is None else v
 
 
 def inner_race_spin_up_time(t, rotor_speed, inner_speed, t_cut, journal_radius, bore_radius, tol=0.01):
-    """First time after the cut (s) at which R_b w_bi >= (1 - tol) R_r w; nan if never."""
-    t = np.asarray(t, dtype=float)
-    m = t >= t_cut
-    surf_race = bore_radius * np.asarray(inner_speed, dtype=float)[m]
-    surf_journal = journal_radius * np.asarray(rotor_speed, dtype=float)[m]
-    hit = np.flatnonzero(surf_race >= (1.0 - tol) * surf_journal)
-    return float(t[m][hit[0]] - t_cut) if hit.size else math.nan
+    """First time after the cut (s) at which R_b w_bi is within ``tol`` of R_r w; nan if never."""
+    return _nan(plant_metrics.inner_race_spinup_time(_rel(t, t_cut), np.asarray(rotor_speed, dtype=float),
+                                                     np.asarray(inner_speed, dtype=float), journal_radius,
+                                                     bore_radius, tol))
 
 
-def intermediate_race_spin_up_time(t, intermediate_speed, t_cut, last=0.1, fraction=0.95):
+def intermediate_race_spin_up_time(t, intermediate_speed, t_cut, last=0.1, fraction=0.95, inner_speed=None):
     """First time after the cut (s) the intermediate race reaches ``fraction`` of its mean over
     the last ``last`` s of the record; nan if it does not turn (SDCB)."""
-    t = np.asarray(t, dtype=float)
     w = np.asarray(intermediate_speed, dtype=float)
-    tail = t >= t[-1] - last
-    ref = float(np.mean(w[tail])) if tail.any() else 0.0
-    if not ref > 0:
-        return math.nan
-    m = t >= t_cut
-    hit = np.flatnonzero(w[m] >= fraction * ref)
-    return float(t[m][hit[0]] - t_cut) if hit.size else math.nan
+    inner = w if inner_speed is None else np.asarray(inner_speed, dtype=float)
+    t_up, _ = plant_metrics.intermediate_spinup_time_and_ratio(_rel(t, t_cut), inner, w, last, fraction)
+    return _nan(t_up)
 
 
 def speed_ratio(t, numerator_speed, denominator_speed, last=0.1):
     """mean(numerator) / mean(denominator) over the last ``last`` s of the record."""
-    t = np.asarray(t, dtype=float)
-    tail = t >= t[-1] - last
-    den = float(np.mean(np.asarray(denominator_speed)[tail]))
-    return float(np.mean(np.asarray(numerator_speed)[tail])) / den if den != 0 else math.nan
+    tr = _rel(t, 0.0)
+    _, ratio = plant_metrics.intermediate_spinup_time_and_ratio(
+        tr - tr[0], np.asarray(denominator_speed, dtype=float), np.asarray(numerator_speed, dtype=float), last)
+    return _nan(ratio)
 
 
 def value_at(t, values, t_cut, at=0.2):
     """values interpolated at t_cut + at (nan if the record ends before)."""
-    t = np.asarray(t, dtype=float)
-    if t.size == 0 or t[-1] < t_cut + at - 1e-9:
-        return math.nan
-    return float(np.interp(t_cut + at, t, np.asarray(values, dtype=float)))
+    return _nan(plant_metrics.value_at(_rel(t, t_cut), np.asarray(values, dtype=float), at))
 
 
 def max_temperature_rise(t, temperature, t_cut):
     """max T - T(t_cut) after the cut (K)."""
-    t = np.asarray(t, dtype=float)
-    T = np.asarray(temperature, dtype=float)
-    m = t >= t_cut
-    if not m.any():
-        return math.nan
-    return float(T[m].max() - np.interp(t_cut, t, T))
+    return _nan(plant_metrics.temperature_rise(_rel(t, t_cut), np.asarray(temperature, dtype=float)))
 
 
 def drop_metrics(t, col: Mapping[str, np.ndarray], t_cut, journal_radius, bore_radius, cb="left",
@@ -134,7 +110,8 @@ def drop_metrics(t, col: Mapping[str, np.ndarray], t_cut, journal_radius, bore_r
                                                        c("normal_force"), t_cut, (0.0, force_window)),
         "inner_race_spin_up_s": inner_race_spin_up_time(t, col["rotor_speed"], c("inner_race_speed"), t_cut,
                                                         journal_radius, bore_radius),
-        "intermediate_race_spin_up_s": intermediate_race_spin_up_time(t, c("intermediate_race_speed"), t_cut),
+        "intermediate_race_spin_up_s": intermediate_race_spin_up_time(t, c("intermediate_race_speed"), t_cut,
+                                                                      inner_speed=c("inner_race_speed")),
         "intermediate_to_inner_speed_ratio": speed_ratio(t, c("intermediate_race_speed"),
                                                          c("inner_race_speed")),
         "rub_heat_0_2s_J": value_at(t, c("rub_heat"), t_cut, heat_at),

@@ -59,7 +59,7 @@ def _worker(args):
     params = load_parameters(params_file, overrides)
     result = run_one(params, catcher, seed, after_drop, rtol, method)
     summary = summarise(result)
-    summary["_max_temperature_rise_K"] = max_temperature_rise(result.truth[result.t >= result.t_cut], params)
+    summary["_max_temperature_rise_K"] = max_temperature_rise(result.t - result.t_cut, result.truth)
     return summary
 
 

@@ -13,6 +13,18 @@ import numpy as np
 
 from .truth import COLUMN
 
+#: The paper's reported values (MODEL.md section 10), the reports' "paper" columns.
+PAPER = {
+    "orbit_angular_range_deg": {"ddcb": 120.0, "sdcb": 270.0},
+    "ratio_peak_journal_radius": 0.70,          # "vibration amplitude ~30 % lower with DDCB"
+    "ratio_peak_contact_force": (0.70, 0.80),   # "maximum contact force 20-30 % lower"
+    "inner_race_spin_up_s": {"sim": 0.06, "experiment": 0.04},
+    "intermediate_race_spin_up_s": {"sim": 0.2, "experiment": 0.15},
+    "intermediate_to_inner_speed_ratio": 0.17,
+    "ratio_rub_heat_0_2s": 0.75,
+    "ratio_max_temperature_rise": 0.50,         # experiment
+}
+
 
 def _first_time(t, condition):
     idx = np.flatnonzero(condition)
@@ -97,7 +109,14 @@ def drop_summary(t_rel, truth, params, catcher, cb="left"):
     }
 
 
-def max_temperature_rise(truth, params, cb="left"):
-    """Largest inner-race temperature rise above ambient in the record (K)."""
-    temp = truth[:, COLUMN[f"{cb}_inner_race_temperature"]]
-    return float(np.max(temp) - params.thermal.ambient) if temp.size else None
+def temperature_rise(t, temperature):
+    """Largest rise of a temperature over its value at t = 0 (the cut), in K."""
+    if t.size == 0 or t[-1] < 0:
+        return None
+    after = t >= 0
+    return float(np.max(temperature[after]) - np.interp(0.0, t, temperature))
+
+
+def max_temperature_rise(t_rel, truth, cb="left"):
+    """Largest inner-race temperature rise after the cut (K), from truth rows."""
+    return temperature_rise(t_rel, truth[:, COLUMN[f"{cb}_inner_race_temperature"]])

@@ -13,19 +13,28 @@ from pathlib import Path
 
 import numpy as np
 
+from .metrics import PAPER
+
 #: (metric key, label, unit scale, unit, paper DDCB, paper SDCB, paper DDCB/SDCB ratio)
-PAPER = (
-    ("orbit_angular_range_left_deg", "orbit angular range (left journal, 0-0.2 s)", 1.0, "deg", 120.0, 270.0,
-     120.0 / 270.0),
-    ("peak_journal_radius_left_m", "peak journal radius after 10 ms", 1e6, "um", None, None, 0.70),
-    ("peak_contact_force_left_N", "peak contact force (left, 0-0.2 s)", 1.0, "N", None, None, 0.75),
-    ("t_inner_race_spinup_s", "inner-race spin-up time t_bi", 1.0, "s", 0.06, None, None),
-    ("t_intermediate_race_spinup_s", "intermediate-race spin-up time t_bo", 1.0, "s", 0.2, None, None),
-    ("intermediate_to_inner_speed_ratio", "intermediate / inner race speed", 1.0, "", 0.17, None, None),
-    ("rub_heat_left_J_0p2s", "rub heat in the left CB at 0.2 s (eq. 23)", 1.0, "J", None, None, 0.75),
+PAPER_ROWS = (
+    ("orbit_angular_range_left_deg", "orbit angular range (left journal, 0-0.2 s)", 1.0, "deg",
+     PAPER["orbit_angular_range_deg"]["ddcb"], PAPER["orbit_angular_range_deg"]["sdcb"],
+     PAPER["orbit_angular_range_deg"]["ddcb"] / PAPER["orbit_angular_range_deg"]["sdcb"]),
+    ("peak_journal_radius_left_m", "peak journal radius after 10 ms", 1e6, "um", None, None,
+     PAPER["ratio_peak_journal_radius"]),
+    ("peak_contact_force_left_N", "peak contact force (left, 0-0.2 s)", 1.0, "N", None, None,
+     "%g-%g" % PAPER["ratio_peak_contact_force"]),
+    ("t_inner_race_spinup_s", "inner-race spin-up time t_bi", 1.0, "s", PAPER["inner_race_spin_up_s"]["sim"],
+     None, None),
+    ("t_intermediate_race_spinup_s", "intermediate-race spin-up time t_bo", 1.0, "s",
+     PAPER["intermediate_race_spin_up_s"]["sim"], None, None),
+    ("intermediate_to_inner_speed_ratio", "intermediate / inner race speed", 1.0, "",
+     PAPER["intermediate_to_inner_speed_ratio"], None, None),
+    ("rub_heat_left_J_0p2s", "rub heat in the left CB at 0.2 s (eq. 23)", 1.0, "J", None, None,
+     PAPER["ratio_rub_heat_0_2s"]),
     ("bearing_heat_left_J_0p2s", "bearing drag heat in the left CB at 0.2 s", 1.0, "J", None, None, None),
     ("_max_temperature_rise_K", "max inner-race temperature rise (assumed thermal network)", 1.0, "K",
-     None, None, 0.5),
+     None, None, PAPER["ratio_max_temperature_rise"]),
     ("rotor_speed_end_hz", "rotor speed at the end", 1.0, "Hz", None, None, None),
 )
 
@@ -46,6 +55,8 @@ SENSITIVITY = (
 def _fmt(v, scale=1.0):
     if v is None:
         return "-"
+    if isinstance(v, str):
+        return v
     v = v * scale
     if v == 0:
         return "0"
@@ -110,7 +121,7 @@ def write_report(path, params_file, overrides, seeds, after_drop, rtol=None, met
         "| quantity | DDCB | SDCB | DDCB/SDCB | paper DDCB | paper SDCB | paper ratio |",
         "|---|---|---|---|---|---|---|",
     ]
-    for key, label, scale, unit, p_dd, p_sd, p_ratio in PAPER:
+    for key, label, scale, unit, p_dd, p_sd, p_ratio in PAPER_ROWS:
         ratio = _ratio(base["ddcb"], base["sdcb"], key)
         lines.append(
             f"| {label}{' (' + unit + ')' if unit else ''} | {_cell(base['ddcb'], key, scale)} | "

@@ -72,7 +72,10 @@ def test_report_figures_and_summary_recomputed_from_the_bag(bags, tmp_path, para
         assert s["inner_race_spin_up_s"] == pytest.approx(first)
         tail = t >= t[-1] - 0.1
         ratio = col["left_intermediate_race_speed"][tail].mean() / col["left_inner_race_speed"][tail].mean()
-        assert s["intermediate_to_inner_speed_ratio"] == pytest.approx(ratio)
+        if cb == "sdcb":
+            assert ratio == 0.0 and s["intermediate_to_inner_speed_ratio"] is None   # no intermediate race
+        else:
+            assert s["intermediate_to_inner_speed_ratio"] == pytest.approx(ratio)
     r = summary["comparison"]["ratios_sim"]
     assert r["ratio_peak_contact_force"] == pytest.approx(
         runs["ddcb"]["sim"]["peak_contact_force_N"] / runs["sdcb"]["sim"]["peak_contact_force_N"])
