@@ -111,14 +111,23 @@ class Bench:
         self.out = out
         self.namespace = namespace
         self.procs: dict[str, NodeProcess] = {}
+        self._tmp = None
 
     def command(self, name) -> list[str]:
         cmd = [sys.executable, "-m", NODES.get(name, name), "--ros-args", "-r", f"__ns:={self.namespace}",
                "--params-file", str(self.params_file)]
-        for key, value in self.sets.items():
-            node, _, param = key.partition(".")
-            if node == name:
-                cmd += ["-p", f"{param}:={_ros_value(value)}"]
+        mine = {key.partition(".")[2]: _yaml_value(value) for key, value in self.sets.items()
+                if key.partition(".")[0] == name}
+        if mine:
+            # a second file, not -p: '-p' lands under '/**', which the file's '/**/<node>' section
+            # would override; a later file with the same section wins
+            import tempfile
+            import yaml
+            if self._tmp is None:
+                self._tmp = tempfile.TemporaryDirectory(prefix="amb-bench-")
+            path = Path(self._tmp.name) / f"{name}.yaml"
+            path.write_text(yaml.safe_dump({f"/**/{name}": {"ros__parameters": mine}}))
+            cmd += ["--params-file", str(path)]
         return cmd
 
     def start(self) -> "Bench":
@@ -152,6 +161,9 @@ class Bench:
                 time.sleep(0.05)
         for p in self.procs.values():
             p.reader.join(timeout=2.0)
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
         return {n: p.poll() for n, p in self.procs.items()}
 
     def __enter__(self):
@@ -161,12 +173,15 @@ class Bench:
         self.stop()
 
 
-def _ros_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_ros_value(x) for x in v) + "]"
-    return str(v)
+def _yaml_value(v):
+    """A --set value as the parameters file would hold it ('0.02' -> 0.02, 'true' -> True)."""
+    if isinstance(v, str):
+        import yaml
+        try:
+            return yaml.safe_load(v) if v.strip() else v
+        except yaml.YAMLError:
+            return v
+    return v
 
 
 def _parse_sets(items) -> dict:
