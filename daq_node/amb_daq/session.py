@@ -165,6 +165,7 @@ class DaqSession:
         self.on_recording_change = on_recording_change
         self.ring: collections.deque = collections.deque()
         self.latest_ns = None
+        self.window_start_ns = 0      # sim time (ns) from which the open bag takes messages
         self.recorder: BagRecorder | None = None
         self.stop_at_ns = None
         self.last_bag: str = ""
@@ -243,7 +244,10 @@ class DaqSession:
 
     def _record(self, topic, t_ns, data):
         if self.recorder is not None:
-            self.recorder.write(topic, t_ns, data)
+            # topics arrive in their own order: a message stamped before the trigger window that
+            # arrives after the trigger (e.g. a delayed probe sample) belongs to no bag
+            if t_ns >= self.window_start_ns:
+                self.recorder.write(topic, t_ns, data)
         elif self.opt.pre_trigger > 0:
             self.ring.append((topic, t_ns, data))
 
@@ -299,6 +303,7 @@ class DaqSession:
         for topic, (msgtype, qos) in self._topic_table().items():
             rec.add_topic(topic, msgtype, qos)
         start = t_trig - int(self.opt.pre_trigger * 1e9)
+        self.window_start_ns = start
         for topic, t_ns, data in self.ring:
             if t_ns >= start:
                 rec.write(topic, t_ns, data)
