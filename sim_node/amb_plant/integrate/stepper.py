@@ -123,9 +123,13 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stage
     if not fsal_valid:
         derivative(t, y, p, u, mode, f0, aux0, work)
         stats[STAT_RHS] += 1
+    for i in range(n):
+        if not (math.isfinite(y[i]) and math.isfinite(f0[i])):
+            return STATUS_NONFINITE, t, h, -1, out_n, out_next
     event_values(y, p, mode, aux0, g0)
 
     rejected_last = False
+    nonfinite_last = False
     steps = 0
     while t < t_end:
         if out_dt > 0.0 and out_n >= out_cap and out_next <= t_end:
@@ -142,7 +146,8 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stage
             h = remaining
             last = True
         if h < h_min and not last:
-            return STATUS_STEP_UNDERFLOW, t, h, -1, out_n, out_next
+            status = STATUS_NONFINITE if nonfinite_last else STATUS_STEP_UNDERFLOW
+            return status, t, h, -1, out_n, out_next
 
         # stages
         for i in range(n):
@@ -186,8 +191,10 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stage
             h *= MIN_FACTOR
             stats[STAT_REJECTED] += 1
             rejected_last = True
+            nonfinite_last = True
             steps += 1
             continue
+        nonfinite_last = False
         if norm > 1.0:
             h *= max(MIN_FACTOR, SAFETY * norm ** (-1.0 / (err_order + 1)))
             stats[STAT_REJECTED] += 1
