@@ -87,7 +87,7 @@ class Inbox:
         deadline = time.monotonic() + timeout
         ws = self._wait_set
         handle = self.sub.handle
-        while not self.stopped:
+        while not self.stopped and ws is not None:
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return None
@@ -98,6 +98,13 @@ class Inbox:
             if msg is not None:
                 return msg
         return None
+
+    def close(self) -> None:
+        """Release the wait set (before the node and the context go)."""
+        self.stopped = True
+        if self._wait_set is not None:
+            self._wait_set.destroy_when_not_in_use()
+            self._wait_set = None
 
     def publisher_count(self) -> int:
         return self.sub.handle.get_publisher_count()

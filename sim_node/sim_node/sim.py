@@ -539,14 +539,16 @@ def run_node(node_name: str, factory, argv=None) -> int:
     app = None
     code = EXIT_OK
 
+    stop = {"requested": False}
+
     def on_signal(signum, frame):
+        # never raise here: an exception in the middle of rclpy/DDS calls aborts the process
+        stop["requested"] = True
         if app is not None:
             app.stop_requested = True
             inbox = getattr(app, "inbox", None)
             if inbox is not None:
                 inbox.stopped = True
-        else:
-            raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -559,6 +561,9 @@ def run_node(node_name: str, factory, argv=None) -> int:
         except StartupError as exc:
             print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
             return EXIT_STARTUP
+        if stop["requested"]:
+            return EXIT_OK
+        app.stop_requested = app.stop_requested or stop["requested"]
         executor = MultiThreadedExecutor(num_threads=2)
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, name="executor", daemon=True)
@@ -574,7 +579,12 @@ def run_node(node_name: str, factory, argv=None) -> int:
         code = EXIT_PLANT
     finally:
         if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=2.0)
+        if spinner is not None:
+            spinner.join(timeout=2.0)
+        inbox = getattr(app, "inbox", None)
+        if inbox is not None:
+            inbox.close()
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
