@@ -170,7 +170,8 @@ class ControllerServices:
             if state != "energised":
                 core.restore()
             t0 = core.restored_at if state != "energised" else core.last_t
-        self.node.get_logger().info(f"restore: power on at t={t0:.6f} s, waiting for levitation")
+        if state != "energised":
+            self.node.get_logger().info(f"restore: power on at t={t0:.6f} s, waiting for levitation")
         timeout = float(self.values["restore_timeout_s"])
         ok = self._wait(lambda: core.state == "energised" and core.monitor.levitated, timeout)
         with core.lock:
@@ -179,7 +180,8 @@ class ControllerServices:
             since = core.monitor.since
         if ok:
             response.success = True
-            response.message = (f"levitated at t={since:.6f} s (power restored at t={t0:.6f} s; orbit radius "
+            how = f"power restored at t={t0:.6f} s" if state != "energised" else "power was on, orbit settling"
+            response.message = (f"levitated at t={since:.6f} s ({how}; orbit radius "
                                 f"{radius * 1e6:.1f} um <= {crit.fraction:g} x clearance "
                                 f"{crit.clearance * 1e6:.0f} um, settled)")
         else:

@@ -1,0 +1,136 @@
+"""Parameters: the bench's file holds the paper's values, every parameter has a descriptor, a bad
+value in the file stops the node with one line, a bad value at run time is refused."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from sim_node.bringup import default_params_file
+from _graph import STARTUP_S
+
+
+def test_bench_file_repeats_the_paper_values(params):
+    tree = yaml.safe_load(default_params_file().read_text())
+    ctrl = tree["/**/controller_node"]["ros__parameters"]
+    c = params.controller
+    assert ctrl["kp"] == c.kp and ctrl["ki_per_s"] == c.ki and ctrl["kd_s"] == c.kd
+    assert ctrl["tau_d_s"] == c.tau_d and ctrl["amplifier_gain_A_per_V"] == c.amplifier_gain
+    assert ctrl["setpoint_V"] == c.setpoint and ctrl["current_limit_A"] == c.current_limit
+    assert ctrl["bias_current_A"] == params.amb.bias_current
+    assert tree["/**"]["ros__parameters"]["use_sim_time"] is True
+
+
+def _run_node(module, tmp_path, domain, section, values):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({f"/**/{section}": {"ros__parameters": values}}))
+    env = {**os.environ, **domain.env()}
+    # the bad file alone: rcl keeps the first file's value when a later file changes its type
+    p = subprocess.run([sys.executable, "-m", module, "--ros-args", "-r", "__ns:=/amb", "--params-file", str(path)],
+                       env=env, capture_output=True, text=True, timeout=STARTUP_S)
+    return p.returncode, p.stderr.strip().splitlines()
+
+
+@pytest.mark.parametrize("module,section,values,expected", [
+    ("controller_node.node", "controller_node", {"kp": -1.0},
+     "controller_node: parameter 'kp' = -1.0 is out of range: accepted [0, 1000] V/V"),
+    ("controller_node.node", "controller_node", {"current_limit_A": 2.0},
+     "controller_node: parameter 'current_limit_A' = 2.0 is out of range: accepted (0, 1] A"),
+    ("controller_node.node", "controller_node", {"levitated_fraction": "high"},
+     "controller_node: parameter 'levitated_fraction' = 'high' has the wrong type: expected double; "
+     "accepted [0.01, 1]"),
+    ("sim_node.sim", "sim_node", {"catcher": "tdcb"},
+     "sim_node: parameter 'catcher' = 'tdcb' is not accepted: accepted ddcb | sdcb"),
+    ("sim_node.sim", "sim_node", {"sample_rate_hz": 10.0},
+     "sim_node: parameter 'sample_rate_hz' = 10.0 is out of range: accepted [1000, 1e+06] Hz"),
+    ("sim_node.sim", "sim_node", {"physics_overrides": ["rotor.mass_kg=-2"]},
+     "sim_node: physics parameters: rotor.mass_kg = -2"),
+])
+def test_bad_value_in_the_file_stops_the_node_with_one_line(tmp_path, domain, module, section, values, expected):
+    code, lines = _run_node(module, tmp_path, domain, section, values)
+    assert code == 2
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(expected), lines[0]
+
+
+def _param_client(observer, node):
+    from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+    n = observer.node
+    clients = {name: n.create_client(kind, f"/amb/{node}/{name}") for name, kind in
+               (("set_parameters", SetParameters), ("get_parameters", GetParameters),
+                ("describe_parameters", DescribeParameters))}
+    for c in clients.values():
+        assert c.wait_for_service(timeout_sec=STARTUP_S)
+    return clients
+
+
+def _call(client, request, timeout=30.0):
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        assert time.monotonic() < deadline, "no answer"
+        time.sleep(0.01)
+    return future.result()
+
+
+def _set(clients, name, value):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    return _call(clients["set_parameters"], req).results[0]
+
+
+def _get(clients, name):
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+    res = _call(clients["get_parameters"], GetParameters.Request(names=[name]))
+    return parameter_value_to_python(res.values[0])
+
+
+def test_run_time_changes_are_checked(observer, start_bench):
+    start_bench(nodes=("controller_node",))
+    cl = _param_client(observer, "controller_node")
+    r = _set(cl, "kp", 3.0)
+    assert r.successful
+    assert _get(cl, "kp") == 3.0
+    r = _set(cl, "kp", -1.0)
+    assert not r.successful and "kp" in r.reason and "-1.0" in r.reason and "1000" in r.reason
+    assert _get(cl, "kp") == 3.0, "the old value is kept"
+    r = _set(cl, "current_limit_A", 1.5)
+    assert not r.successful and "bias_current_A" in r.reason
+    r = _set(cl, "sample_rate_hz", 50000.0)
+    assert not r.successful and "read-only" in r.reason
+    r = _set(cl, "kp", "fast")
+    assert not r.successful
+    assert _get(cl, "kp") == 3.0
+
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import DescribeParameters
+    from sim_node.controller_ros import controller_specs
+    from amb_plant import load_parameters
+    names = [s.name for s in controller_specs(load_parameters())]
+    descs = _call(cl["describe_parameters"], DescribeParameters.Request(names=names)).descriptors
+    for spec, d in zip(controller_specs(load_parameters()), descs):
+        assert d.name == spec.name and d.description
+        assert d.read_only == spec.read_only
+        if d.type == ParameterType.PARAMETER_DOUBLE:
+            assert len(d.floating_point_range) == 1, spec.name
+            assert d.description.endswith("]"), f"{spec.name}: unit in the description"
+    structural = {d.name for d in descs if d.read_only}
+    assert {"sample_rate_hz", "bias_current_A", "integral_preload"} <= structural
+
+
+def test_sim_node_refuses_unknown_choices_at_run_time(observer, start_bench):
+    start_bench(nodes=("sim_node",))
+    cl = _param_client(observer, "sim_node")
+    r = _set(cl, "timeout_action", "explode")
+    assert not r.successful and "power_loss | wait | shutdown" in r.reason
+    assert _get(cl, "timeout_action") == "power_loss"
+    r = _set(cl, "catcher", "sdcb")
+    assert not r.successful and "read-only" in r.reason
+    r = _set(cl, "controller_timeout_s", 0.5)
+    assert r.successful and _get(cl, "controller_timeout_s") == 0.5
