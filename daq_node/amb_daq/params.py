@@ -18,9 +18,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-import yaml
 
-from amb_plant.params import DEFAULT_PARAMETERS_FILE
+from amb_plant.params import DEFAULT_PARAMETERS_FILE, ParameterError, Section, read_parameter_tree
 
 #: The instruments live in the `daq:` section of the bench's one parameter file.
 DEFAULT_INSTRUMENTS_FILE = DEFAULT_PARAMETERS_FILE
@@ -28,7 +27,7 @@ SECTION = "daq"
 _INF = math.inf
 
 
-class InstrumentParameterError(ValueError):
+class InstrumentParameterError(ParameterError):
     """An instrument parameter is missing, of the wrong type or outside its accepted range."""
 
 
@@ -106,34 +105,6 @@ SPECS: tuple[Spec, ...] = (
 SPEC = {s.key: s for s in SPECS}
 
 
-class Section(Mapping):
-    """Read-only attribute view of one group of SI values."""
-
-    def __init__(self, values: dict):
-        object.__setattr__(self, "_v", dict(values))
-
-    def __getattr__(self, name):
-        try:
-            return self._v[name]
-        except KeyError:
-            raise AttributeError(name) from None
-
-    def __setattr__(self, name, value):
-        raise AttributeError("instrument parameters are read-only; pass overrides to load_instruments()")
-
-    def __getitem__(self, k):
-        return self._v[k]
-
-    def __iter__(self):
-        return iter(self._v)
-
-    def __len__(self):
-        return len(self._v)
-
-    def __repr__(self):
-        return f"Section({self._v!r})"
-
-
 def _si_name(key_tail: str) -> str:
     """`sample_rate_hz` -> `sample_rate`; unit suffixes are dropped for the SI attribute."""
     for suffix in ("_hz", "_V", "_mV", "_ms", "_C", "_bits"):
@@ -177,13 +148,8 @@ def load_instruments(path: str | Path | None = None,
     Raises InstrumentParameterError naming key, value and accepted range.
     """
     path = Path(path) if path is not None else DEFAULT_INSTRUMENTS_FILE
-    try:
-        tree = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise InstrumentParameterError(f"cannot read instrument file {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise InstrumentParameterError(f"instrument file {path} is not valid YAML: {exc}") from None
-    if not isinstance(tree, dict) or not isinstance(tree.get(SECTION), dict):
+    tree = read_parameter_tree(path, InstrumentParameterError, "instrument file")
+    if not isinstance(tree.get(SECTION), dict):
         raise InstrumentParameterError(f"{path} has no `{SECTION}:` section")
     section = {g: dict(v) if isinstance(v, dict) else v for g, v in tree[SECTION].items()}
     for key, value in (overrides or {}).items():

@@ -156,7 +156,7 @@ class Section(Mapping):
             raise AttributeError(name) from None
 
     def __setattr__(self, name, value):
-        raise AttributeError("parameters are read-only; pass overrides to load_parameters()")
+        raise AttributeError("parameters are read-only; pass overrides to the loader")
 
     def __getitem__(self, name):
         return self._values[name]
@@ -258,6 +258,19 @@ def _convert(spec: _Spec, value):
     return int(v) if spec.kind == "int" else v * spec.factor
 
 
+def read_parameter_tree(path: Path, error=ParameterError, what: str = "parameter file") -> dict:
+    """The YAML mapping of a parameter file; ``error`` (a ParameterError) says why it is unusable."""
+    try:
+        tree = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise error(f"{what} {path} is not valid YAML: {exc}") from None
+    if not isinstance(tree, dict):
+        raise error(f"{what} {path} must hold a mapping of sections")
+    return tree
+
+
 def load_parameters(path: str | Path | None = None,
                     overrides: Mapping[str, Any] | None = None) -> Parameters:
     """Read the YAML parameter file, apply dotted overrides, validate, convert to SI.
@@ -272,14 +285,7 @@ def load_parameters(path: str | Path | None = None,
     ParameterError naming the key, the value and the accepted range.
     """
     path = Path(path) if path is not None else DEFAULT_PARAMETERS_FILE
-    try:
-        tree = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"parameter file {path} is not valid YAML: {exc}") from None
-    if not isinstance(tree, dict):
-        raise ParameterError(f"parameter file {path} must hold a mapping of sections")
+    tree = read_parameter_tree(path)
     known = {s.key for s in _SPECS}
     for key, value in (overrides or {}).items():
         if key not in known:
