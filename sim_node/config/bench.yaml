@@ -45,4 +45,5 @@
     levitated_fraction: 0.3
     levitated_window_s: 0.02
     levitated_settle: 0.05
+    auto_fail_at_s: 0.0           # 0 = fail only by the service; > 0 = scripted cut request at this sim time
     integral_preload: true

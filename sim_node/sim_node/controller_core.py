@@ -94,6 +94,8 @@ class ControllerCore:
         self.restored_at: float | None = None
         self.last_k: int | None = None
         self.last_t = math.nan
+        self.auto_fail_at: float | None = None     # sim time of a scripted fail request (sweeps, bench)
+        self._auto_fired = False
         self.reset()
 
     # ---- state ----------------------------------------------------------------------
@@ -104,6 +106,7 @@ class ControllerCore:
         self.monitor.reset()
         self.cut_k = None
         self.last_k = None
+        self._auto_fired = False
 
     def set_gains(self, **changes) -> None:
         """Change PID/amplifier constants bumplessly; raises ValueError naming a bad value."""
@@ -127,6 +130,9 @@ class ControllerCore:
 
     def step(self, k: int, t: float, volts) -> tuple[np.ndarray, np.ndarray]:
         """Sample k at sim time t: probe volts -> (control currents A, power switches)."""
+        if self.auto_fail_at is not None and t >= self.auto_fail_at and not self._auto_fired:
+            self._auto_fired = True
+            self.relay.request_cut()
         current = self.pid.update(volts)
         disp = self.displacement(volts)
         if self.relay.observe(t, disp):

@@ -59,6 +59,8 @@ def controller_specs(params, with_rate: bool = True) -> list[Spec]:
              "judged (two halves compared for settling)", 1e-4, 1.0),
         Spec("levitated_settle", float, 0.05, "1, of the catcher clearance", "levitated: peak radii of the "
              "two half windows differ by less than this share of the clearance", 1e-3, 1.0),
+        Spec("auto_fail_at_s", float, 0.0, "s, sim time", "scripted fail: request the cut when sim time "
+             "reaches this (0 = only by the fail service); for sweeps and benchmarks", 0.0, 1e6),
         Spec("integral_preload", bool, True, "", "pre-load the PID integrator with the current that carries "
              "the rotor's weight (at start and at restore)", read_only=True),
     ]
@@ -97,6 +99,7 @@ class ControllerServices:
                                       **{f: self.values[n] for n, f in CRITERIA_FIELDS.items()})
         self.core = ControllerCore(params, immediate_cut=self.values["immediate_cut"], criteria=criteria,
                                    preload=self.values["integral_preload"], gains=gains)
+        self.core.auto_fail_at = self.values["auto_fail_at_s"] or None
         install_set_callback(node, specs, self._apply, lambda proposed: _limit_check(proposed, self.values))
         self.fail_srv = node.create_service(Trigger, FAIL_SERVICE, self._on_fail, callback_group=callback_group)
         self.restore_srv = node.create_service(Trigger, RESTORE_SERVICE, self._on_restore,
@@ -113,6 +116,8 @@ class ControllerServices:
             crit = {CRITERIA_FIELDS[n]: v for n, v in changes.items() if n in CRITERIA_FIELDS}
             if crit:
                 core.set_criteria(**crit)
+            if "auto_fail_at_s" in changes:
+                core.auto_fail_at = changes["auto_fail_at_s"] or None
             if "immediate_cut" in changes:
                 core.relay.immediate = bool(changes["immediate_cut"])
         self.node.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))

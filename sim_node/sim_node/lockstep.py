@@ -81,16 +81,15 @@ class Inbox:
 
     def take(self, timeout: float, slice_s: float = 0.05):
         """The next message, waiting at most ``timeout`` wall seconds; None on timeout or stop."""
-        msg = self.poll()
-        if msg is not None:
-            return msg
+        # no poll first: on the loop the answer is never there yet, and a wait on a ready
+        # subscription returns at once
         deadline = time.monotonic() + timeout
         ws = self._wait_set
         handle = self.sub.handle
         while not self.stopped and ws is not None:
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
-                return None
+                return self.poll()
             ws.clear_entities()
             ws.add_subscription(handle)
             ws.wait(int(min(remaining, slice_s) * 1e9))

@@ -30,6 +30,7 @@ import numpy as np
 ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
 
 EXIT_OK, EXIT_STARTUP, EXIT_TIMEOUT, EXIT_PLANT = 0, 2, 3, 4
+_ONES = [1.0, 1.0, 1.0, 1.0]
 
 
 def sim_specs(params):
@@ -151,6 +152,7 @@ class SimNode:
                                                  callback_group=ReentrantCallbackGroup())
         else:
             self.sensor_pub = node.create_publisher(Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
+            self._sensor_msg = Float64MultiArray()
             self.inbox = LS.Inbox(node, Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
 
         # ---- truth batch layout (fixed) --------------------------------------------------------
@@ -171,11 +173,19 @@ class SimNode:
         # ---- loop state ------------------------------------------------------------------------
         self.stop_requested = False
         self.k = 0
-        self.current = np.zeros(4)
-        self.zeta = np.ones(4)
+        self.current = [math.nan] * 4          # nothing held yet
+        self.zeta = [1.0] * 4
+        self._fast_input = hasattr(self.plant, "_fsal") and getattr(self.plant.u, "shape", None) == (8,)
+        pr = self.probes
+        self._ideal_probes = pr.alpha == 1.0 and pr.noise_rms == 0.0 and L.X == 0 and L.Y == 1 \
+            and L.TILT_X == 2 and L.TILT_Y == 3
+        ls = params.rotor.sensor_offset
+        self._planes = (-ls, ls)
+        self._probe_offset, self._probe_gain = pr.offset, pr.sensitivity
         self.pending: list[tuple[np.ndarray, np.ndarray]] = []
         self.powered = True
         self.cut_time: float | None = None
+        self.cut_wall: tuple | None = None
         self.first_contact = [False, False]
         self.n_events = 0
         self.stats = dict(samples=0, timeouts=0, refused=0, stale=0, last_refusal="", integrator_failures=0,
@@ -208,17 +218,20 @@ class SimNode:
             self.event(e.kind, e.t, cb, detail)
 
     def _apply(self, current, zeta, t, k):
+        """Hold command (current A, zeta) -- lists of 4 floats -- from sample k on."""
         if self.delay:
             self.pending.append((current, zeta))
             if len(self.pending) > self.delay:
                 current, zeta = self.pending.pop(0)
             else:
-                current, zeta = np.zeros(4), np.ones(4)
-        powered = bool(np.all(zeta == 1.0))
+                current, zeta = [0.0] * 4, [1.0] * 4
+        powered = zeta == _ONES
         if powered != self.powered:
             self.powered = powered
             if not powered:
                 self.cut_time = t
+                if self.cut_wall is None:
+                    self.cut_wall = (k, time.monotonic())
                 self.first_contact = [False, False]
                 off = ",".join(a for a, z in zip(self.LS.AXES, zeta) if z == 0.0)
                 self.event("power_cut", t, None, f"amplifier power off on {off} from sample {k}")
@@ -226,9 +239,31 @@ class SimNode:
             else:
                 self.event("restore", t, None, f"amplifier power on from sample {k}")
                 self.log.info(f"power restored at t={t:.6f} s (sample {k})")
-        self.current = np.asarray(current, dtype=float)
-        self.zeta = np.asarray(zeta, dtype=float)
-        self.plant.set_input(self.current, self.zeta)
+        if current == self.current and zeta == self.zeta:
+            return                      # as Plant.set_input: an unchanged input keeps the FSAL stage
+        self.current = current
+        self.zeta = zeta
+        plant = self.plant
+        if self._fast_input:
+            # Plant.set_input without its checks (check_command did them) and array compares:
+            # ~20 us less per sample. Same effect: the held input, the FSAL stage invalidated.
+            u = plant.u
+            u[0:4] = current
+            u[4:8] = zeta
+            plant._fsal = False
+        else:
+            plant.set_input(np.array(current), np.array(zeta))
+
+    def _sense(self):
+        """Probe volts (list of 4) of the current state; the ideal probes in plain floats."""
+        if not self._ideal_probes:
+            return self.probes.sample(self.plant.sensor_displacements()).tolist()
+        x, y, tx, ty = self.plant.y[:4].tolist()
+        z1, z2 = self._planes
+        off, gain = self._probe_offset, self._probe_gain
+        # = EddyCurrentProbes.ideal_voltage(Plant.sensor_displacements()), operation for operation
+        return [(off + (x + z1 * ty)) * gain, (off + (y - z1 * tx)) * gain,
+                (off + (x + z2 * ty)) * gain, (off + (y - z2 * tx)) * gain]
 
     def _record(self):
         i = self.buf_n
@@ -352,11 +387,11 @@ class SimNode:
                     return "refused"
                 continue
             if kk == k:
-                return np.array(cur), np.array(zeta)
+                return cur, zeta
             self.stats["stale"] += 1
 
     def _publish_sensor(self, k, t, volts):
-        msg = self.Float64MultiArray()
+        msg = self._sensor_msg
         msg.data = [float(k), t, volts[0], volts[1], volts[2], volts[3]]
         self.sensor_pub.publish(msg)
 
@@ -364,7 +399,7 @@ class SimNode:
         """Publish sample 0 until a controller answers it (discovery takes a moment)."""
         t0 = time.monotonic()
         timeout = self.values["startup_timeout_s"]
-        volts = self.probes.sample(self.plant.sensor_displacements()).tolist()
+        volts = self._sense()
         self.log.info("waiting for a controller on control_current (sample 0 repeated)")
         self.publish_clock(0.0)
         while time.monotonic() - t0 < timeout:
@@ -415,13 +450,13 @@ class SimNode:
             t = k * ts
             if self.duration_k is not None and k >= self.duration_k:
                 self.flush_truth()
-                self.log.info(f"duration reached at t={t:.6f} s")
+                self.log.info(f"duration reached at t={t:.6f} s; {self.loop_summary(k, wall0)}")
                 return EXIT_OK
             if first is not None:
                 volts, got = first
                 first = None
             else:
-                volts = self.probes.sample(plant.sensor_displacements()).tolist()
+                volts = self._sense()
                 got = None
             if k % self.clock_every == 0:
                 self.publish_clock(t)
@@ -429,7 +464,7 @@ class SimNode:
                 core = self.controller.core
                 with core.lock:
                     cur, zeta = core.step(k, t, volts)
-                got = (cur, zeta)
+                got = (cur.tolist(), zeta.tolist())
                 if self.mode == "free_run":
                     self._pace(wall0, t)
             elif self.mode == "lockstep" and degraded_at is None:
@@ -459,7 +494,7 @@ class SimNode:
                     degraded_at = k
                     self.stats["degraded"] = True
                     self.publish_diagnostics()
-                    got = (np.zeros(4), np.zeros(4))
+                    got = ([0.0] * 4, [0.0] * 4)
                     wall0 = time.monotonic() - t / self.values["real_time_factor"]
                 self.stats["waiting_since"] = None
             else:
@@ -472,7 +507,7 @@ class SimNode:
                     degraded_at = None
                     self.stats["degraded"] = False
                 elif degraded_at is not None:
-                    got = (np.zeros(4), np.zeros(4))
+                    got = ([0.0] * 4, [0.0] * 4)
                 self._pace(wall0, t)
             if got is not None and got != "refused":
                 self._apply(got[0], got[1], t, k)
@@ -493,6 +528,17 @@ class SimNode:
             k += 1
             self.stats["samples"] = k
 
+    def loop_summary(self, k, wall0) -> str:
+        """'loop: N samples in W s wall = R samples/s (...)' (bench/bench_lockstep.py parses it)."""
+        wall = time.monotonic() - wall0
+        text = f"loop: {k} samples in {wall:.3f} s wall = {k / max(wall, 1e-9):.1f} samples/s"
+        if self.cut_wall is not None:
+            k1, w1 = self.cut_wall
+            text += (f" (before the cut: {k1} samples in {w1 - wall0:.3f} s = {k1 / max(w1 - wall0, 1e-9):.1f}/s;"
+                     f" after: {k - k1} samples in {wall0 + wall - w1:.3f} s = "
+                     f"{(k - k1) / max(wall0 + wall - w1, 1e-9):.1f}/s)")
+        return text
+
     def _drain(self, k, degraded_at):
         """Latest valid command queued (free run / degraded); None if none arrived."""
         LS = self.LS
@@ -510,7 +556,7 @@ class SimNode:
                 continue
             if degraded_at is not None and kk < degraded_at:
                 continue
-            latest = (np.array(cur), np.array(zeta))
+            latest = (cur, zeta)
 
     def _pace(self, wall0, t):
         target = wall0 + t / self.values["real_time_factor"]
