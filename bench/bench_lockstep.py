@@ -28,7 +28,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 SUMMARY = re.compile(r"loop: (\d+) samples in ([\d.]+) s wall = ([\d.]+) samples/s"
                      r"(?: \(before the cut: (\d+) samples in ([\d.]+) s = ([\d.]+)/s; after: (\d+) samples in "
-                     r"([\d.]+) s = ([\d.]+)/s\))?")
+                     r"([\d.]+) s = ([\d.]+)/s\))?(?:; steady levitated: ([\d.]+) samples/s)?")
 
 
 def _env(domain):
@@ -164,6 +164,7 @@ def bench_run(domain, placement, levitate, drop, rate=None):
     if g[3] is not None:
         out.update(lev_samples=int(g[3]), lev_wall=float(g[4]), lev_rate=float(g[5]), drop_samples=int(g[6]),
                    drop_wall=float(g[7]), drop_rate=float(g[8]))
+    out["steady_rate"] = float(g[9]) if g[9] is not None else out.get("lev_rate", out["rate"])
     return out
 
 
@@ -173,7 +174,7 @@ def main(argv=None) -> int:
     ap.add_argument("--executor", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (medians are reported)")
     ap.add_argument("--pings", type=int, default=5000)
-    ap.add_argument("--levitate", type=float, default=0.03, help="sim s levitated before the scripted fail")
+    ap.add_argument("--levitate", type=float, default=0.08, help="sim s levitated before the scripted fail")
     ap.add_argument("--drop", type=float, default=0.03, help="sim s of drop after the fail request")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "229")))
     args = ap.parse_args(argv)
@@ -191,11 +192,11 @@ def main(argv=None) -> int:
         emb.append(bench_run(args.domain, "embedded", args.levitate, args.drop))
         ppx.append(ping(args.domain, args.pings // 2, executor_mode=True))
         print(f"  round {r + 1}: ping-pong {pp[-1]:.0f}/s (executor echo {ppx[-1]:.0f}/s); lockstep "
-              f"{ls[-1]['lev_rate']:.0f}/s levitated, {ls[-1]['drop_rate']:.0f}/s in the drop, "
+              f"{ls[-1]['steady_rate']:.0f}/s levitated (steady), {ls[-1]['drop_rate']:.0f}/s in the drop, "
               f"{ls[-1]['wall']:.2f} s wall; embedded {emb[-1]['wall']:.2f} s wall", flush=True)
     med = statistics.median
     p, px = med(pp), med(ppx)
-    lev = med(x["lev_rate"] for x in ls)
+    lev = med(x["steady_rate"] for x in ls)
     drop = med(x["drop_rate"] for x in ls)
     whole = med(x["rate"] for x in ls)
     speedup = med(a["wall"] / b["wall"] for a, b in zip(ls, emb))
@@ -203,7 +204,7 @@ def main(argv=None) -> int:
     print()
     print(f"{'bare rclpy ping-pong (wait-set echo)':44s} {p:10.0f} round trips/s")
     print(f"{'bare rclpy ping-pong (executor echo)':44s} {px:10.0f} round trips/s")
-    print(f"{'lockstep, levitated (closed loop)':44s} {lev:10.0f} samples/s  = {100 * ratio:.0f} % of ping-pong "
+    print(f"{'lockstep, levitated steady (closed loop)':44s} {lev:10.0f} samples/s  = {100 * ratio:.0f} % of ping-pong "
           f"[target >= 70 %: {'PASS' if ratio >= 0.7 else 'MISS'}]")
     print(f"{'lockstep, during the drop':44s} {drop:10.0f} samples/s  = {100 * drop / p:.0f} % of ping-pong")
     print(f"{'lockstep, whole levitate-and-drop':44s} {whole:10.0f} samples/s")

@@ -77,6 +77,28 @@ class _Stop(Exception):
     pass
 
 
+class _Batch:
+    """Plant states of consecutive samples, with their outputs evaluated later (off the loop)."""
+
+    def __init__(self, size, L):
+        self.size = size
+        self.t = np.zeros(size)
+        self.y = np.zeros((size, L.N_STATE))
+        self.u = np.zeros((size, L.N_INPUT))
+        self.m = np.zeros((size, L.N_CB), dtype=np.int64)
+        self.aux = np.zeros((size, L.N_AUX))
+        self.n = 0
+        self.evaluated = 0
+
+    def add(self, plant):
+        i = self.n
+        self.t[i] = plant.t
+        self.y[i] = plant.y
+        self.u[i] = plant.u
+        self.m[i] = plant.mode
+        self.n = i + 1
+
+
 class SimNode:
     """The node and its lockstep loop (run in the main thread by :meth:`run`)."""
 
@@ -100,6 +122,11 @@ class SimNode:
 
         self.node = node
         self.log = node.get_logger()
+        # sim_node *is* the clock: its stamps come from the plant's time, so its own ROS clock does
+        # not follow /clock (listening to its own /clock costs the loop ~10 % CPU in the executor)
+        if node.has_parameter("use_sim_time") and node.get_parameter("use_sim_time").value:
+            from rclpy.parameter import Parameter
+            node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, False)])
         pre = declare(node, physics_specs())
         self.params = load_physics(pre)
         specs = sim_specs(self.params)[2:]
@@ -162,13 +189,11 @@ class SimNode:
             MultiArrayDimension(label="samples", size=self.batch, stride=self.batch * len(TRUTH_COLUMNS)),
             MultiArrayDimension(label=",".join(TRUTH_COLUMNS), size=len(TRUTH_COLUMNS), stride=len(TRUTH_COLUMNS)),
         ]
-        n = self.batch
-        self.buf_t = np.zeros(n)
-        self.buf_y = np.zeros((n, L.N_STATE))
-        self.buf_u = np.zeros((n, L.N_INPUT))
-        self.buf_m = np.zeros((n, L.N_CB), dtype=np.int64)
-        self.buf_n = 0
+        self.current_batch = _Batch(self.batch, L)
+        self.pending_batches: list[_Batch] = []
         self._dydt = np.zeros(L.N_STATE)
+        self._clock_due = None
+        self._state_due = None
 
         # ---- loop state ------------------------------------------------------------------------
         self.stop_requested = False
@@ -186,6 +211,7 @@ class SimNode:
         self.powered = True
         self.cut_time: float | None = None
         self.cut_wall: tuple | None = None
+        self._marks: list[tuple[int, float]] = []      # (sample, wall time) every 1000 samples
         self.first_contact = [False, False]
         self.n_events = 0
         self.stats = dict(samples=0, timeouts=0, refused=0, stale=0, last_refusal="", integrator_failures=0,
@@ -266,42 +292,65 @@ class SimNode:
                 (off + (x + z2 * ty)) * gain, (off + (y - z2 * tx)) * gain]
 
     def _record(self):
-        i = self.buf_n
-        p = self.plant
-        self.buf_t[i] = p.t
-        self.buf_y[i] = p.y
-        self.buf_u[i] = p.u
-        self.buf_m[i] = p.mode
-        self.buf_n = i + 1
-        if self.buf_n == self.batch:
-            self.flush_truth()
+        """Keep the plant state at this sample (with the command just applied) for the truth."""
+        b = self.current_batch
+        b.add(self.plant)
+        if b.n == b.size:
+            self.pending_batches.append(b)
+            self.current_batch = _Batch(self.batch, self.L)
+        return b, b.n - 1
 
-    def _aux(self, i):
-        aux = np.empty(self.L.N_AUX)
-        self.S.evaluate(self.buf_t[i], self.buf_y[i], self.plant.p, self.buf_u[i], self.buf_m[i], self._dydt, aux)
+    def _aux(self, b, i):
+        aux = b.aux[i]
+        self.S.evaluate(b.t[i], b.y[i], self.plant.p, b.u[i], b.m[i], self._dydt, aux)
         return aux
 
+    def chores(self, budget=3, big=1):
+        """Deferred publishing, run while the controller computes (after the sensor sample went out).
+
+        ``budget`` rows of outputs evaluated, at most ``big`` expensive publications (truth batch
+        or the ~1 kHz topics). Nothing here changes the simulation.
+        """
+        if self._clock_due is not None:
+            self.publish_clock(self._clock_due)
+            self._clock_due = None
+        if self._state_due is not None and big > 0:
+            b, i = self._state_due
+            self._state_due = None
+            self.publish_state(b, i)
+            big -= 1
+        for b in self.pending_batches:
+            while b.evaluated < b.n and budget > 0:
+                self._aux(b, b.evaluated)
+                b.evaluated += 1
+                budget -= 1
+            if budget == 0:
+                break
+        if self.pending_batches and big > 0 and self.pending_batches[0].evaluated == self.pending_batches[0].n:
+            self._publish_batch(self.pending_batches.pop(0))
+
     def flush_truth(self):
+        """Publish everything recorded so far (at the end of a run)."""
+        if self.current_batch.n:
+            self.pending_batches.append(self.current_batch)
+            self.current_batch = _Batch(self.batch, self.L)
+        while self.pending_batches:
+            self.chores(budget=1 << 30, big=1)
+
+    def _publish_batch(self, b):
         from amb_plant.truth import truth_rows
-        n = self.buf_n
-        if n == 0:
-            return
-        aux = np.stack([self._aux(i) for i in range(n)])
-        rows = truth_rows(self.params, self.buf_t[:n], self.buf_y[:n], aux, self.buf_m[:n])
+        n = b.n
+        rows = truth_rows(self.params, b.t[:n], b.y[:n], b.aux[:n], b.m[:n])
         msg = self.truth_msg
         msg.layout.dim[0].size = n
         msg.layout.dim[0].stride = n * len(self.columns)
         msg.data = rows.ravel().tolist()
         self.truth_pub.publish(msg)
-        self.buf_n = 0
 
-    def publish_state(self):
+    def publish_state(self, b, i):
         from amb_plant.truth import truth_rows
-        i = self.buf_n - 1
-        if i < 0:
-            return
-        row = truth_rows(self.params, self.buf_t[i:i + 1], self.buf_y[i:i + 1], self._aux(i)[None, :],
-                         self.buf_m[i:i + 1])[0]
+        aux = self._aux(b, i) if i >= b.evaluated else b.aux[i]
+        row = truth_rows(self.params, b.t[i:i + 1], b.y[i:i + 1], aux[None, :], b.m[i:i + 1])[0]
         C = self.COLUMN
         stamp = self._stamp(row[C["t"]])
         js = self.JointState()
@@ -459,17 +508,19 @@ class SimNode:
                 volts = self._sense()
                 got = None
             if k % self.clock_every == 0:
-                self.publish_clock(t)
+                self._clock_due = t
             if self.embedded:
                 core = self.controller.core
                 with core.lock:
                     cur, zeta = core.step(k, t, volts)
                 got = (cur.tolist(), zeta.tolist())
+                self.chores()
                 if self.mode == "free_run":
                     self._pace(wall0, t)
             elif self.mode == "lockstep" and degraded_at is None:
                 if got is None:
                     self._publish_sensor(k, t, volts)
+                    self.chores()           # while the controller computes
                     got = self._receive(k, self.values["controller_timeout_s"])
                 while got is None:
                     self.stats["timeouts"] += 1
@@ -500,6 +551,7 @@ class SimNode:
             else:
                 # free run, or lockstep after a controller timeout: publish, take what has arrived
                 self._publish_sensor(k, t, volts)
+                self.chores()
                 got = self._drain(k, degraded_at)
                 if degraded_at is not None and got is not None and got != "refused":
                     self.log.info(f"controller answers again at sample {k}: back to lockstep")
@@ -511,9 +563,11 @@ class SimNode:
                 self._pace(wall0, t)
             if got is not None and got != "refused":
                 self._apply(got[0], got[1], t, k)
-            self._record()
+            if k % 1000 == 0:
+                self._marks.append((k, time.monotonic()))
+            where = self._record()
             if k % self.state_every == 0:
-                self.publish_state()
+                self._state_due = where
             try:
                 plant.advance((k + 1) * ts)
             except Exception as exc:        # PlantError, or a bad state from a bad input
@@ -532,11 +586,18 @@ class SimNode:
         """'loop: N samples in W s wall = R samples/s (...)' (bench/bench_lockstep.py parses it)."""
         wall = time.monotonic() - wall0
         text = f"loop: {k} samples in {wall:.3f} s wall = {k / max(wall, 1e-9):.1f} samples/s"
+
         if self.cut_wall is not None:
             k1, w1 = self.cut_wall
             text += (f" (before the cut: {k1} samples in {w1 - wall0:.3f} s = {k1 / max(w1 - wall0, 1e-9):.1f}/s;"
                      f" after: {k - k1} samples in {wall0 + wall - w1:.3f} s = "
                      f"{(k - k1) / max(wall0 + wall - w1, 1e-9):.1f}/s)")
+        # the second half of the levitated phase: past start-up (discovery traffic, first calls)
+        end = self.cut_wall[0] if self.cut_wall is not None else k
+        steady = [(kk, w) for kk, w in self._marks if end // 2 <= kk <= end]
+        if len(steady) >= 2:
+            (ka, wa), (kb, wb) = steady[0], steady[-1]
+            text += f"; steady levitated: {(kb - ka) / max(wb - wa, 1e-9):.1f} samples/s"
         return text
 
     def _drain(self, k, degraded_at):
