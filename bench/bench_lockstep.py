@@ -31,6 +31,10 @@ SUMMARY = re.compile(r"loop: (\d+) samples in ([\d.]+) s wall = ([\d.]+) samples
                      r"([\d.]+) s = ([\d.]+)/s\))?(?:; steady levitated: ([\d.]+) samples/s)?")
 
 
+#: (ping side / sim_node, echo side / controller_node) CPU sets; None = no pinning (set in main)
+CPUS = None
+
+
 def _env(domain):
     return {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
             "PYTHONUNBUFFERED": "1"}
@@ -82,8 +86,12 @@ def ping(domain, n, executor_mode=False) -> float:
     from std_msgs.msg import Float64MultiArray
     from sim_node.lockstep import LOOP_QOS, Inbox
 
+    pin = (lambda: os.sched_setaffinity(0, CPUS[1])) if CPUS else None
     echo = subprocess.Popen([sys.executable, __file__, "--pong"] + (["--executor"] if executor_mode else []),
-                            env=_env(domain))
+                            env=_env(domain), preexec_fn=pin)
+    if CPUS:
+        saved = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, CPUS[0])
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node("bench_ping", context=ctx)
@@ -119,6 +127,8 @@ def ping(domain, n, executor_mode=False) -> float:
         echo.wait(timeout=30)
         return rate
     finally:
+        if CPUS:
+            os.sched_setaffinity(0, saved)
         if echo.poll() is None:
             echo.kill()
         inbox.close()
@@ -137,7 +147,8 @@ def bench_run(domain, placement, levitate, drop, rate=None):
     nodes = ("sim_node", "controller_node") if placement == "external" else ("sim_node",)
     key = "controller_node" if placement == "external" else "sim_node"
     sets[f"{key}.auto_fail_at_s"] = levitate
-    b = Bench(sets=sets, nodes=nodes, env=_env(domain), out=False)
+    affinity = {"sim_node": CPUS[0], "controller_node": CPUS[1]} if CPUS else None
+    b = Bench(sets=sets, nodes=nodes, env=_env(domain), out=False, affinity=affinity)
     b.start()
     try:
         deadline = time.monotonic() + 1800
@@ -172,19 +183,26 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--executor", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (medians are reported)")
+    ap.add_argument("--rounds", type=int, default=4, help="interleaved repetitions (medians are reported)")
     ap.add_argument("--pings", type=int, default=5000)
     ap.add_argument("--levitate", type=float, default=0.08, help="sim s levitated before the scripted fail")
     ap.add_argument("--drop", type=float, default=0.03, help="sim s of drop after the fail request")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "229")))
+    ap.add_argument("--no-pin", action="store_true", help="do not pin the two loop processes to separate CPUs")
     args = ap.parse_args(argv)
     if args.pong:
         return pong(args.executor)
+    global CPUS
+    cpus = sorted(os.sched_getaffinity(0))
+    if not args.no_pin and len(cpus) >= 2:
+        # both measurements alike: one process per CPU, as the two ends of a real HIL rig
+        CPUS = ({cpus[0]}, {cpus[1]})
 
     from amb_plant import load_parameters
     rate_hz = load_parameters().controller.sample_rate
     print(f"lockstep benchmark: {args.rounds} interleaved rounds, control rate {rate_hz:g} Hz, levitate "
-          f"{args.levitate:g} s + drop {args.drop:g} s (sim), ROS_DOMAIN_ID {args.domain}", flush=True)
+          f"{args.levitate:g} s + drop {args.drop:g} s (sim), ROS_DOMAIN_ID {args.domain}, "
+          f"{'CPUs ' + str(CPUS[0]) + ' / ' + str(CPUS[1]) if CPUS else 'no pinning'}", flush=True)
     pp, ppx, ls, emb = [], [], [], []
     for r in range(args.rounds):
         pp.append(ping(args.domain, args.pings))
@@ -200,11 +218,12 @@ def main(argv=None) -> int:
     drop = med(x["drop_rate"] for x in ls)
     whole = med(x["rate"] for x in ls)
     speedup = med(a["wall"] / b["wall"] for a, b in zip(ls, emb))
-    ratio = lev / p
+    ratio = med(x["steady_rate"] / q for x, q in zip(ls, pp))     # paired: same round
     print()
     print(f"{'bare rclpy ping-pong (wait-set echo)':44s} {p:10.0f} round trips/s")
     print(f"{'bare rclpy ping-pong (executor echo)':44s} {px:10.0f} round trips/s")
     print(f"{'lockstep, levitated steady (closed loop)':44s} {lev:10.0f} samples/s  = {100 * ratio:.0f} % of ping-pong "
+          f"(median of the rounds' ratios) "
           f"[target >= 70 %: {'PASS' if ratio >= 0.7 else 'MISS'}]")
     print(f"{'lockstep, during the drop':44s} {drop:10.0f} samples/s  = {100 * drop / p:.0f} % of ping-pong")
     print(f"{'lockstep, whole levitate-and-drop':44s} {whole:10.0f} samples/s")

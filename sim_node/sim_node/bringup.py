@@ -55,13 +55,17 @@ def _module_available(module: str) -> bool:
 class NodeProcess:
     """One node as a child process, its output streamed with a prefix."""
 
-    def __init__(self, name, cmd, env, out=None, keep=40):
+    def __init__(self, name, cmd, env, out=None, keep=40, cpus=None):
         self.name = name
         self.cmd = cmd
         self.out = out if out is not None else sys.stdout
         self.tail: deque[str] = deque(maxlen=keep)
+        pin = None
+        if cpus:
+            def pin():
+                os.sched_setaffinity(0, set(cpus))
         self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                     bufsize=1, start_new_session=True)
+                                     bufsize=1, start_new_session=True, preexec_fn=pin)
         self._lock = threading.Lock()
         self.reader = threading.Thread(target=self._pump, name=f"log-{name}", daemon=True)
         self.reader.start()
@@ -101,7 +105,7 @@ class Bench:
     """
 
     def __init__(self, params_file=None, sets=None, nodes=("sim_node", "controller_node", "daq_node"),
-                 env=None, out=None, namespace="/amb"):
+                 env=None, out=None, namespace="/amb", affinity=None):
         self.params_file = Path(params_file) if params_file else default_params_file()
         self.sets = dict(sets or {})
         self.nodes = tuple(nodes)
@@ -111,6 +115,7 @@ class Bench:
         self.out = out
         self.namespace = namespace
         self.procs: dict[str, NodeProcess] = {}
+        self.affinity = dict(affinity or {})       # node -> CPUs it may run on (benchmarks)
         self._tmp = None
 
     def command(self, name) -> list[str]:
@@ -137,7 +142,8 @@ class Bench:
             if not _module_available(NODES.get(name, name)):
                 self.stop()
                 raise SystemExit(f"amb-bench: {name} is not installed (module {NODES.get(name, name)} not found)")
-            self.procs[name] = NodeProcess(name, self.command(name), self.env, self.out)
+            self.procs[name] = NodeProcess(name, self.command(name), self.env, self.out,
+                                           cpus=self.affinity.get(name))
         return self
 
     def check(self):
