@@ -481,6 +481,7 @@ class SimNode:
             return self._loop()
         except _Stop:
             self.flush_truth()
+            self.publish_diagnostics()
             return EXIT_OK
 
     def _loop(self) -> int:
@@ -499,6 +500,7 @@ class SimNode:
             t = k * ts
             if self.duration_k is not None and k >= self.duration_k:
                 self.flush_truth()
+                self.publish_diagnostics()          # the final state, whatever the 1 Hz timer saw
                 self.log.info(f"duration reached at t={t:.6f} s; {self.loop_summary(k, wall0)}")
                 return EXIT_OK
             if first is not None:
