@@ -1,0 +1,211 @@
+"""Process faults with the real nodes as processes: controller_node SIGKILLed while levitating (the
+plant's watchdog cuts the power, daq_node records the drop, a restarted controller takes over);
+sim_node SIGKILLed (the controller and the DAQ keep serving and report it, nothing hangs, a restarted
+plant is a new session that levitates and drops); amb-bench names a killed node, stops the others
+and comes up again; a killed amb-bench leaves no nodes behind.
+
+(A controller that goes silent = power loss, without the DAQ, is tests/ros/test_faults.py; SIGKILL of
+daq_node + amb-bag-repair is tests/daq/test_daq_node.py.)
+"""
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from amb_plant.truth import TRUTH_COLUMNS
+from _faults import (CONTROLLER_STATUS, STARTUP_S, RecordingWatch, amb_bench, children_named,
+                     deserialize, kill9, metadata_counts, read_bag_raw, start, statuses)
+
+C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
+DAQ = {"daq_node.pre_trigger_s": 0.005, "daq_node.post_trigger_s": 0.02}
+
+
+def _events(observer, since=0):
+    with observer.lock:
+        return list(observer.events[since:])
+
+
+def _check_bag(bag, want_events=("power_cut",)):
+    """Every message read back, counts equal to metadata.yaml; returns (messages, metadata)."""
+    msgs, meta = read_bag_raw(bag)
+    counts = metadata_counts(meta)
+    assert {t: len(v) for t, v in msgs.items()} == {t: n for t, n in counts.items() if n}, "metadata counts"
+    assert meta["message_count"] == sum(len(v) for v in msgs.values())
+    kinds = [json.loads(deserialize(raw, "std_msgs/msg/String").data)["kind"]
+             for _, raw in msgs.get("/amb/events", [])]
+    for k in want_events:
+        assert k in kinds, (bag, kinds)
+    return msgs, meta
+
+
+def _peak_normal_force(msgs):
+    peak = 0.0
+    for _, raw in msgs["/amb/truth/signals"]:
+        m = deserialize(raw, "std_msgs/msg/Float64MultiArray")
+        rows = np.asarray(m.data).reshape(m.layout.dim[0].size, m.layout.dim[1].size)
+        peak = max(peak, rows[:, [C["left_normal_force"], C["right_normal_force"]]].max())
+    return peak
+
+
+def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controller_takes_over(
+        tmp_path, domain, observer, benches):
+    rec = RecordingWatch(observer)
+    b = start(domain, {"sim_node.controller_timeout_s": 0.3, "daq_node.bag_dir": str(tmp_path), **DAQ},
+              nodes=("sim_node", "controller_node", "daq_node"))
+    benches.append(b)
+    ok, message = observer.trigger("restore")
+    assert ok, message
+    assert kill9(b, "controller_node") == -signal.SIGKILL
+    observer.wait_for(lambda: "contact" in observer.kinds(), STARTUP_S, "the rotor to drop after the kill")
+    kinds = observer.kinds()
+    assert kinds.index("controller_timeout") < kinds.index("power_cut") < kinds.index("contact"), kinds
+    timeout = [e for e in _events(observer) if e["kind"] == "controller_timeout"][0]
+    assert "amplifier power lost" in timeout["detail"]
+
+    bag = rec.wait_closed(1)
+    msgs, meta = _check_bag(bag, ("controller_timeout", "power_cut", "contact"))
+    assert meta["custom_data"]["trigger"] == "power_cut"
+    assert _peak_normal_force(msgs) > 10.0, "the recorded drop has real impacts (N)"
+    assert b.procs["sim_node"].poll() is None and b.procs["daq_node"].poll() is None
+
+    # a controller started again by hand takes the loop back: power on, levitated
+    n = len(_events(observer))
+    ctrl = start(domain, nodes=("controller_node",))
+    benches.append(ctrl)
+    observer.wait_for(lambda: "controller_recovered" in [e["kind"] for e in _events(observer, n)], STARTUP_S,
+                      "sim_node to take the new controller's commands")
+    ok, message = observer.trigger("restore")
+    assert ok and "levitated" in message, message
+    assert "restore" in [e["kind"] for e in _events(observer, n)], "power back on with the new controller"
+
+
+def test_killed_plant_the_others_wait_and_report_and_a_new_plant_session_works(tmp_path, domain, observer,
+                                                                              benches):
+    rec = RecordingWatch(observer)
+    b = start(domain, {"controller_node.fail_timeout_s": 3.0, "daq_node.bag_dir": str(tmp_path), **DAQ},
+              nodes=("sim_node", "controller_node", "daq_node"))
+    benches.append(b)
+    ok, message = observer.trigger("restore")
+    assert ok, message
+    ok, message = observer.trigger("/daq/start_recording")
+    assert ok, message
+    t_kill = time.monotonic()
+    assert kill9(b, "sim_node") == -signal.SIGKILL
+
+    # the controller notices: /diagnostics WARN 'no sensor samples for ...'
+    observer.wait_for(lambda: any("no sensor samples for" in m for lv, m, _v in statuses(observer, CONTROLLER_STATUS)
+                                  if lv == b"\x01"), 15, "controller_node to report the silent plant")
+    # nothing hangs: fail answers within fail_timeout_s, the DAQ's stop service finishes the bag
+    t0 = time.monotonic()
+    ok, message = observer.trigger("fail")
+    assert time.monotonic() - t0 < 8.0
+    assert ok is False and "no sensor samples arriving?" in message, message
+    ok, message = observer.trigger("/daq/stop_recording")
+    assert ok and "stopped (service)" in message, message
+    first = rec.wait_closed(1, timeout=30)
+    _check_bag(first, want_events=())
+    assert b.procs["controller_node"].poll() is None and b.procs["daq_node"].poll() is None, \
+        "controller_node and daq_node wait for a plant"
+    assert time.monotonic() - t_kill < 60
+
+    # sim_node started again: a new session (sample index back to 0), levitates, drops, is recorded
+    n = len(_events(observer))
+    sim = start(domain, nodes=("sim_node",))
+    benches.append(sim)
+    ok, message = observer.trigger("restore")
+    assert ok and "levitated" in message, message
+    new = _events(observer, n)
+    assert [e["kind"] for e in new][:1] == ["start"], new
+    assert "power_cut" not in [e["kind"] for e in new], \
+        "the cut armed while the plant was dead is dropped by the new session (controller reset)"
+    ok, message = observer.trigger("fail")
+    assert ok and message.startswith("power cut at t="), message
+    second = rec.wait_closed(2)
+    _check_bag(second, ("power_cut",))
+    assert [e["kind"] for e in _events(observer, n)].count("power_cut") == 1
+    observer.wait_for(lambda: any(v.get("sessions") == "1" for _, _, v in statuses(observer, CONTROLLER_STATUS)),
+                      10, "controller_node to count the new plant session")
+
+
+def test_amb_bench_names_a_killed_plant_stops_the_others_and_comes_up_again(tmp_path, domain, observer):
+    sets = ["--set", f"daq_node.bag_dir={tmp_path}", "--set", "daq_node.post_trigger_s=0.02",
+            "--set", "daq_node.pre_trigger_s=0.005"]
+    up = amb_bench(domain, "up", *sets, start_new_session=True)
+    again = None
+    try:
+        ok, message = observer.trigger("restore")
+        assert ok, message
+        (sim,) = children_named(up.pid, "sim_node.sim")
+        sim.kill()
+        out, _ = up.communicate(timeout=60)
+        assert up.returncode == 1, out
+        assert "sim_node FAILED with exit code -9" in out, out
+        assert "stopped: sim_node exit -9, controller_node exit 0, daq_node exit 0" in out, out
+
+        # up again at once, same domain, same bag directory: no clean-up needed
+        rec = RecordingWatch(observer)
+        n = len(observer.events)
+        again = amb_bench(domain, "up", *sets, start_new_session=True)
+        ok, message = observer.trigger("restore")
+        assert ok and "levitated" in message, message
+        ok, message = observer.trigger("fail")
+        assert ok, message
+        rec.wait_closed(1)
+        assert [e["kind"] for e in _events(observer, n)].count("power_cut") == 1
+        again.send_signal(signal.SIGINT)
+        out, _ = again.communicate(timeout=60)
+        assert again.returncode == 0, out
+        assert "stopped: sim_node exit 0, controller_node exit 0, daq_node exit 0" in out, out
+    finally:
+        for p in (up, again):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(10)
+
+
+@pytest.mark.xfail(strict=True, reason="sim_node/bringup.py NodeProcess starts every node with "
+                   "start_new_session=True and nothing ties it to amb-bench: a SIGKILLed amb-bench leaves "
+                   "sim_node and controller_node running on the domain, and the next bring-up shares the "
+                   "loop topics and services with them")
+def test_killed_bring_up_leaves_no_nodes_behind_and_restarts_cleanly(domain, observer):
+    up = amb_bench(domain, "up", "--no-daq", start_new_session=True)
+    old = []
+    again = None
+    try:
+        ok, message = observer.trigger("restore")
+        assert ok, message
+        old = children_named(up.pid, "_node")
+        assert len(old) == 2, old
+        up.kill()                       # amb-bench itself crashes (OOM killer, kill -9, a closed terminal)
+        up.wait(10)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and any(p.is_running() and p.status() != "zombie" for p in old):
+            time.sleep(0.2)
+        left = [(p.pid, " ".join(p.cmdline()[1:3])) for p in old if p.is_running() and p.status() != "zombie"]
+        assert not left, (f"10 s after amb-bench was killed its nodes still run on ROS_DOMAIN_ID={domain.id}: "
+                          f"{left}; a new bring-up would share /amb with them")
+        again = amb_bench(domain, "up", "--no-daq", start_new_session=True)
+        n = len(observer.events)
+        ok, message = observer.trigger("restore")
+        assert ok, message
+        ok, message = observer.trigger("fail")
+        assert ok, message
+        observer.wait_for(lambda: "contact" in [e["kind"] for e in _events(observer, n)], 60, "the drop")
+        assert [e["kind"] for e in _events(observer, n)].count("power_cut") == 1
+    finally:
+        for p in old:
+            try:
+                p.kill()
+            except Exception:
+                pass
+        for p in (up, again):
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(30)
+                except Exception:
+                    p.kill()
