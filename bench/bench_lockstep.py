@@ -189,20 +189,26 @@ def main(argv=None) -> int:
     ap.add_argument("--drop", type=float, default=0.03, help="sim s of drop after the fail request")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "229")))
     ap.add_argument("--no-pin", action="store_true", help="do not pin the two loop processes to separate CPUs")
+    ap.add_argument("--spin-us", type=float, default=300.0, help="busy-poll before blocking (pinned runs only)")
     args = ap.parse_args(argv)
     if args.pong:
         return pong(args.executor)
     global CPUS
     cpus = sorted(os.sched_getaffinity(0))
     if not args.no_pin and len(cpus) >= 2:
-        # both measurements alike: one process per CPU, as the two ends of a real HIL rig
+        # both measurements alike: one process per CPU, as the two ends of a real HIL rig, and the
+        # wait sets poll briefly before blocking (sim_node.lockstep.Inbox.spin_s)
         CPUS = ({cpus[0]}, {cpus[1]})
+        os.environ.setdefault("AMB_LOCKSTEP_SPIN_US", str(args.spin_us))
+    else:
+        os.environ.setdefault("AMB_LOCKSTEP_SPIN_US", "0")
 
     from amb_plant import load_parameters
     rate_hz = load_parameters().controller.sample_rate
     print(f"lockstep benchmark: {args.rounds} interleaved rounds, control rate {rate_hz:g} Hz, levitate "
           f"{args.levitate:g} s + drop {args.drop:g} s (sim), ROS_DOMAIN_ID {args.domain}, "
-          f"{'CPUs ' + str(CPUS[0]) + ' / ' + str(CPUS[1]) if CPUS else 'no pinning'}", flush=True)
+          f"{'CPUs ' + str(CPUS[0]) + ' / ' + str(CPUS[1]) if CPUS else 'no pinning'}, "
+          f"spin {os.environ['AMB_LOCKSTEP_SPIN_US']} us (ping-pong and lockstep alike)", flush=True)
     pp, ppx, ls, emb = [], [], [], []
     for r in range(args.rounds):
         pp.append(ping(args.domain, args.pings))

@@ -18,6 +18,7 @@ under use_sim_time too (blocking in a callback would deadlock).
 from __future__ import annotations
 
 import math
+import os
 import time
 
 from rclpy.callback_groups import CallbackGroup
@@ -79,8 +80,23 @@ class Inbox:
         taken = self.sub.handle.take_message(self.sub.msg_type, False)
         return None if taken is None else taken[0]
 
+    #: Busy-poll this long (wall s) before blocking in the wait set. A blocked process on a VM
+    #: (or in a deep idle state) wakes up late; the loop's other side usually answers within a few
+    #: hundred microseconds. Worth it only when each end of the loop has a CPU of its own (it burns
+    #: the CPU while polling), so off by default: AMB_LOCKSTEP_SPIN_US=300 turns it on.
+    spin_s = float(os.environ.get("AMB_LOCKSTEP_SPIN_US", "0")) * 1e-6
+
     def take(self, timeout: float, slice_s: float = 0.05):
         """The next message, waiting at most ``timeout`` wall seconds; None on timeout or stop."""
+        if self.spin_s > 0.0:
+            handle, msg_type = self.sub.handle, self.sub.msg_type
+            end = time.monotonic() + min(self.spin_s, timeout)
+            while True:
+                taken = handle.take_message(msg_type, False)
+                if taken is not None:
+                    return taken[0]
+                if time.monotonic() >= end:
+                    break
         # no poll first: on the loop the answer is never there yet, and a wait on a ready
         # subscription returns at once
         deadline = time.monotonic() + timeout
