@@ -27,3 +27,15 @@ def test_embedded_placement_levitates_fails_and_restores(params, observer, start
     for cb in ("left", "right"):
         assert orbit_radius(recent, TRUTH_COLUMNS, cb).max() < 0.3 * params.radial_clearance
     assert_alive(b)
+
+
+def test_immediate_cut_when_configured(params, observer, start_bench):
+    start_bench({"controller_node.immediate_cut": True})
+    ok, message = observer.trigger("restore")
+    assert ok, message
+    ok, message = observer.trigger("fail")
+    assert ok and "immediate cut" in message, message
+    t_cut = float(message.split("t=")[1].split()[0])
+    t_req = float(message.split("requested at t=")[1].split()[0].rstrip(")"))
+    ts = 1.0 / params.controller.sample_rate
+    assert 0.0 < t_cut - t_req <= 2.5 * ts, "cut at the next sample, not at the lowest point"
