@@ -52,6 +52,22 @@ def _module_available(module: str) -> bool:
         return False
 
 
+def _die_with_parent(parent_pid: int) -> None:
+    """In a forked child: SIGTERM when the parent exits (Linux prctl PR_SET_PDEATHSIG).
+
+    The kernel ties this to the *thread* that forked: start a Bench from a thread that lives as
+    long as the nodes should (the main thread, as amb-bench does).
+    """
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)          # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        return                                           # not Linux: best effort
+    if os.getppid() != parent_pid:                       # the parent died before prctl took hold
+        os._exit(1)
+
+
 class NodeProcess:
     """One node as a child process, its output streamed with a prefix."""
 
@@ -60,12 +76,17 @@ class NodeProcess:
         self.cmd = cmd
         self.out = out if out is not None else sys.stdout
         self.tail: deque[str] = deque(maxlen=keep)
-        pin = None
-        if cpus:
-            def pin():
+        parent = os.getpid()
+
+        def setup_child():
+            # own session (a terminal's Ctrl-C reaches amb-bench only, which stops the nodes in
+            # order), but tied to amb-bench: if it dies (kill -9, OOM, closed terminal) the kernel
+            # sends the node SIGTERM, so no orphan keeps serving /amb
+            _die_with_parent(parent)
+            if cpus:
                 os.sched_setaffinity(0, set(cpus))
         self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                     bufsize=1, start_new_session=True, preexec_fn=pin)
+                                     bufsize=1, start_new_session=True, preexec_fn=setup_child)
         self._lock = threading.Lock()
         self.reader = threading.Thread(target=self._pump, name=f"log-{name}", daemon=True)
         self.reader.start()
