@@ -42,8 +42,9 @@ COMMAND_LENGTH = 2 + 4 + 4      # k, t, 4 currents, 4 switches
 JOINT_NAMES = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race",
                "cb_right_inner_race", "cb_right_intermediate_race")
 
-#: The two loop topics: reliable, volatile, a few samples deep (the loop has one in flight).
-LOOP_QOS = QoSProfile(depth=16, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+#: The two loop topics: reliable, volatile. The loop has one sample in flight; the depth is for the
+#: other readers (a recorder, a test) that may fall behind by a few milliseconds of wall time.
+LOOP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.VOLATILE)
 #: Truth batches and the ~1 kHz truth topics: reliable, so a recorder sees every sample.
 TRUTH_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
