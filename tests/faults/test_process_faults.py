@@ -14,7 +14,6 @@ import signal
 import time
 
 import numpy as np
-import pytest
 
 from amb_plant.truth import TRUTH_COLUMNS
 from _faults import (CONTROLLER_STATUS, STARTUP_S, RecordingWatch, amb_bench, children_named,
@@ -167,10 +166,6 @@ def test_amb_bench_names_a_killed_plant_stops_the_others_and_comes_up_again(tmp_
                 p.wait(10)
 
 
-@pytest.mark.xfail(strict=True, reason="sim_node/bringup.py NodeProcess starts every node with "
-                   "start_new_session=True and nothing ties it to amb-bench: a SIGKILLed amb-bench leaves "
-                   "sim_node and controller_node running on the domain, and the next bring-up shares the "
-                   "loop topics and services with them")
 def test_killed_bring_up_leaves_no_nodes_behind_and_restarts_cleanly(domain, observer):
     up = amb_bench(domain, "up", "--no-daq", start_new_session=True)
     old = []
