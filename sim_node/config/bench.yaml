@@ -28,6 +28,7 @@
     state_period_s: 0.001         # joint states, contact wrenches, journal positions
     duration_s: 0.0               # 0 = run until stopped
     command_current_limit_A: 10.0
+    startup_subscribers: 0        # lockstep: wait for this many sensor_voltage readers before sample 0
 
 /**/controller_node:
   ros__parameters:

@@ -70,6 +70,9 @@ def sim_specs(params):
              0.0, 1e6, read_only=True),
         Spec("command_current_limit_A", float, 10.0, "A", "commands with a larger |current| are refused",
              1e-3, 1e3),
+        Spec("startup_subscribers", int, 0, "readers", "lockstep: before sample 0, wait (startup_timeout_s) "
+             "until sensor_voltage has this many readers, e.g. controller + recorder, so none misses the "
+             "start (0 = the controller's answer is enough)", 0, 100, read_only=True),
     ]
 
 
@@ -449,6 +452,17 @@ class SimNode:
         t0 = time.monotonic()
         timeout = self.values["startup_timeout_s"]
         volts = self._sense()
+        want = int(self.values["startup_subscribers"])
+        if want:
+            self.log.info(f"waiting for {want} readers of sensor_voltage")
+            while self.sensor_pub.get_subscription_count() < want:
+                if self.stop_requested:
+                    raise _Stop()
+                if time.monotonic() - t0 > timeout:
+                    raise TimeoutError(f"sensor_voltage has {self.sensor_pub.get_subscription_count()} readers "
+                                       f"after startup_timeout_s = {timeout:g} s: startup_subscribers = {want}")
+                time.sleep(0.05)
+            time.sleep(0.3)        # let the readers' side of the match complete too
         self.log.info("waiting for a controller on control_current (sample 0 repeated)")
         self.publish_clock(0.0)
         while time.monotonic() - t0 < timeout:

@@ -37,7 +37,8 @@ def test_malformed_commands_are_refused_held_and_reported(params, observer, star
            303: lambda k: [k, k / RATE, 50.0, 0.0, 0.0, 0.0, 1, 1, 1, 1]}           # |i| over the limit
     MiniController(observer.node, 1.0 / RATE, misbehave=lambda k: bad[k](k) if k in bad else None)
     duration = 0.05
-    b = start_bench({"sim_node.sample_rate_hz": RATE, "sim_node.duration_s": duration}, nodes=("sim_node",))
+    b = start_bench({"sim_node.sample_rate_hz": RATE, "sim_node.duration_s": duration,
+                     "sim_node.startup_subscribers": 1}, nodes=("sim_node",))
     observer.wait_for(lambda: b.procs["sim_node"].poll() is not None, STARTUP_S, "sim_node to finish")
     assert b.procs["sim_node"].poll() == 0, b.procs["sim_node"].last_error()
     observer.wait_for(lambda: any(v.get("refused_commands") == "4" for _, _, v in _sim_status(observer)), 10,

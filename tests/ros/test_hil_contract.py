@@ -14,7 +14,8 @@ DURATION = 0.08
 
 def test_a_foreign_controller_levitates_the_rotor(params, observer, start_bench):
     ctrl = MiniController(observer.node, 1.0 / RATE)
-    b = start_bench({"sim_node.sample_rate_hz": RATE, "sim_node.duration_s": DURATION}, nodes=("sim_node",))
+    b = start_bench({"sim_node.sample_rate_hz": RATE, "sim_node.duration_s": DURATION,
+                     "sim_node.startup_subscribers": 1}, nodes=("sim_node",))   # all rows seen from k = 0
     observer.wait_for(lambda: b.procs["sim_node"].poll() is not None, STARTUP_S, "sim_node to finish")
     assert b.procs["sim_node"].poll() == 0, b.procs["sim_node"].last_error()
     observer.wait_sim_time(DURATION - 1.0 / RATE, timeout=30)

@@ -13,12 +13,18 @@ DURATION = 0.02     # s of sim time: 2000 samples at 100 kHz, through levitation
 def _run_once(domain, start_bench, seed):
     obs = Observer(domain, sensor=True)
     try:
-        b = start_bench({"sim_node.duration_s": DURATION, "sim_node.seed": seed})
+        # the observer is a second reader of sensor_voltage: the plant waits for it before sample 0
+        b = start_bench({"sim_node.duration_s": DURATION, "sim_node.seed": seed, "sim_node.startup_subscribers": 2})
         # sim_node exits 0 at duration_s; the controller keeps waiting
         obs.wait_for(lambda: b.procs["sim_node"].poll() is not None, STARTUP_S, "sim_node to finish")
         assert b.procs["sim_node"].poll() == 0, b.procs["sim_node"].last_error()
         n = int(round(DURATION * 1e5))
-        obs.wait_for(lambda: len({s[0] for s in obs.sensor}) >= n, 30, f"{n} sensor samples")
+        try:
+            obs.wait_for(lambda: len({s[0] for s in obs.sensor}) >= n, 30, f"{n} sensor samples")
+        except AssertionError:
+            ks = sorted({int(s[0]) for s in obs.sensor})
+            missing = sorted(set(range(n)) - set(ks))
+            raise AssertionError(f"{len(ks)} of {n} sensor samples seen; missing {missing[:10]}...") from None
         b.stop()
         seq = {}
         for s in obs.sensor:
