@@ -56,14 +56,19 @@ class PidGains:
 
 
 class DiscretePid:
-    """Four PID channels (x1, y1, x2, y2) sharing gains; call :meth:`update` once per sample."""
+    """Four PID channels (x1, y1, x2, y2) sharing gains; call :meth:`update` once per sample.
+
+    The per-sample arithmetic runs on plain floats: for four channels, numpy's per-call overhead
+    cost more than the arithmetic (the lockstep loop is bound by it). The operations and their
+    order are those of the formulas above, so results do not depend on the placement.
+    """
 
     def __init__(self, gains: PidGains, channels: int = 4):
         self.gains = gains.validated()
         self.channels = channels
-        self.integral = np.zeros(channels)
-        self.derivative = np.zeros(channels)
-        self.last_error = np.zeros(channels)
+        self.integral = [0.0] * channels
+        self.derivative = [0.0] * channels
+        self.last_error = [0.0] * channels
         self._primed = False
         self._coefficients()
 
@@ -72,6 +77,7 @@ class DiscretePid:
         ts = g.sample_time
         self._a = (2.0 * g.tau_d - ts) / (2.0 * g.tau_d + ts)
         self._b = 2.0 * g.kd / (2.0 * g.tau_d + ts)
+        self._ki_half_ts = g.ki * g.sample_time * 0.5
 
     def set_gains(self, gains: PidGains) -> None:
         """Change gains bumplessly (integral state kept, derivative filter re-scaled)."""
@@ -84,29 +90,47 @@ class DiscretePid:
         Pre-loading with the current that carries the static load starts the rotor levitated
         at its equilibrium instead of after the slow integral transient (Ki/Kp = 4.3 1/s).
         """
-        self.integral[:] = 0.0
-        if integral_current is not None:
-            self.integral[:] = np.asarray(integral_current, dtype=float) / self.gains.amplifier_gain
-        self.derivative[:] = 0.0
-        self.last_error[:] = 0.0
+        n = self.channels
+        if integral_current is None:
+            self.integral = [0.0] * n
+        else:
+            ga = self.gains.amplifier_gain
+            self.integral = [float(i) / ga for i in integral_current]
+        self.derivative = [0.0] * n
+        self.last_error = [0.0] * n
         self._primed = False
 
     def update(self, sensor_voltage) -> np.ndarray:
         """One sample: probe voltages v_s (V) -> control currents i_c (A)."""
         g = self.gains
-        e = g.setpoint - np.asarray(sensor_voltage, dtype=float)
+        sp = g.setpoint
+        e = [sp - float(v) for v in sensor_voltage]
+        if len(e) != self.channels:
+            raise ValueError(f"sensor_voltage has {len(e)} entries: accepted {self.channels}")
         if not self._primed:
-            self.last_error[:] = e
+            self.last_error = list(e)
             self._primed = True
-        de = e - self.last_error
-        self.derivative = self._a * self.derivative + self._b * de
-        trial_integral = self.integral + g.ki * g.sample_time * 0.5 * (e + self.last_error)
-        u = g.kp * e + trial_integral + self.derivative
-        current = g.amplifier_gain * u
-        limit = g.current_limit
-        saturated = np.abs(current) > limit
-        # conditional integration: freeze the channels that saturate further
-        winding = saturated & (np.sign(current) == np.sign(trial_integral - self.integral))
-        self.integral = np.where(winding, self.integral, trial_integral)
+        a, b, kih, kp, ga, limit = self._a, self._b, self._ki_half_ts, g.kp, g.amplifier_gain, g.current_limit
+        out = [0.0] * self.channels
+        for c in range(self.channels):
+            ec = e[c]
+            last = self.last_error[c]
+            d = a * self.derivative[c] + b * (ec - last)
+            self.derivative[c] = d
+            old = self.integral[c]
+            trial = old + kih * (ec + last)
+            current = ga * (kp * ec + trial + d)
+            # conditional integration: freeze a channel that saturates and would wind further
+            if current > limit:
+                if not trial > old:
+                    self.integral[c] = trial
+                current = limit
+            elif current < -limit:
+                if not trial < old:
+                    self.integral[c] = trial
+                current = -limit
+            else:
+                self.integral[c] = trial
+            out[c] = current
         self.last_error = e
-        return np.clip(current, -limit, limit)
+        return np.array(out)
