@@ -57,6 +57,7 @@ INPUT_TOPICS = {
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", PLANT, qos_profile(depth=10)),
 }
 TRUTH_TOPIC = "/amb/truth/signals"
+LOOP_TOPICS = ("/amb/sensor_voltage", "/amb/control_current")
 EVENTS_TOPIC = "/amb/events"
 
 
@@ -166,6 +167,8 @@ class DaqSession:
         self.ring: collections.deque = collections.deque()
         self.latest_ns = None
         self.window_start_ns = 0      # sim time (ns) from which the open bag takes messages
+        self._last_k: dict = {}       # last lockstep sample index seen per loop topic
+        self.missing_samples: dict = {}   # loop samples that never arrived while recording
         self.recorder: BagRecorder | None = None
         self.stop_at_ns = None
         self.last_bag: str = ""
@@ -202,6 +205,8 @@ class DaqSession:
         if topic == TRUTH_TOPIC:
             cols, rows = self.codec.batch(msg)
             outputs = self._instruments(rows)
+        if topic in LOOP_TOPICS and msg is not None:
+            self._count_gaps(topic, msg)
         if topic in self.recorded_inputs():
             self._record(topic, t_ns, data)
         for ot, ons, ob in outputs:
@@ -210,6 +215,18 @@ class DaqSession:
             self._event(msg.data, t_ns)
         self._advance(t_ns)
         return outputs
+
+    def _count_gaps(self, topic, msg):
+        """Lockstep samples carry their index k: a jump in k while recording is samples that never
+        reached the DAQ (DDS history overflow under load); they are counted, never silently lost."""
+        try:
+            k = int(msg.data[0])
+        except (IndexError, TypeError, ValueError):
+            return
+        last = self._last_k.get(topic)
+        if self.recorder is not None and last is not None and k > last + 1:
+            self.missing_samples[topic] = self.missing_samples.get(topic, 0) + (k - last - 1)
+        self._last_k[topic] = k
 
     def _instruments(self, rows):
         out = self.front.process(rows)
@@ -308,6 +325,8 @@ class DaqSession:
             if t_ns >= start:
                 rec.write(topic, t_ns, data)
         self.ring.clear()
+        self.missing_samples = {}
+        self._last_k = {}
         self.recorder = rec
         self.last_status = None
         self.stop_at_ns = (t_trig + int(self.opt.post_trigger * 1e9)
@@ -329,7 +348,11 @@ class DaqSession:
         self.last_status = st
         if st.state == "closed":
             msg = f"stopped ({reason}): {rec.bag_dir} holds {st.written} messages, {st.lost} lost"
-            self.log("info", msg)
+            missing = sum(self.missing_samples.values())
+            if missing:
+                msg += (f"; {missing} lockstep samples never reached the DAQ ("
+                        + ", ".join(f"{t}: {n}" for t, n in sorted(self.missing_samples.items())) + ")")
+            self.log("warn" if missing else "info", msg)
         else:
             msg = f"recording failed: {st.error}; {st.salvaged}"
             self.log("error", msg)
@@ -342,6 +365,7 @@ class DaqSession:
         st = r.status if r is not None else self.last_status
         return {"state": st.state if st else "idle", "recording": r is not None and r.status.state == "recording",
                 "bag": self.last_bag, "written": st.written if st else 0, "lost": st.lost if st else 0,
+                "missing_samples": sum(self.missing_samples.values()),
                 "error": st.error if st else "", "salvaged": st.salvaged if st else ""}
 
     def close(self):

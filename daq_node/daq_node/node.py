@@ -258,6 +258,8 @@ class DaqNode(Node):
         # one call site per severity: rclpy refuses a call site whose severity changes
         if level == "error":
             self.get_logger().error(text)
+        elif level == "warn":
+            self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
 
@@ -280,7 +282,7 @@ class DaqNode(Node):
             ds.level, ds.message = DiagnosticStatus.OK, "recording"
         else:
             ds.level, ds.message = DiagnosticStatus.OK, "idle (armed)" if self.session.opt.auto_trigger else "idle"
-        if st["lost"]:
+        if st["lost"] or st["missing_samples"]:
             ds.level = max(ds.level, DiagnosticStatus.WARN)
         ds.values = [KeyValue(key=k, value=str(v)) for k, v in st.items()]
         msg.status = [ds]
