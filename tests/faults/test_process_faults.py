@@ -53,7 +53,7 @@ def _peak_normal_force(msgs):
 def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controller_takes_over(
         tmp_path, domain, observer, benches):
     rec = RecordingWatch(observer)
-    b = start(domain, {"sim_node.controller_timeout_s": 0.3, "daq_node.bag_dir": str(tmp_path), **DAQ},
+    b = start(domain, {"sim_node.controller_timeout_s": 1.0, "daq_node.bag_dir": str(tmp_path), **DAQ},
               nodes=("sim_node", "controller_node", "daq_node"))
     benches.append(b)
     ok, message = observer.trigger("restore")
@@ -77,7 +77,17 @@ def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controll
     benches.append(ctrl)
     observer.wait_for(lambda: "controller_recovered" in [e["kind"] for e in _events(observer, n)], STARTUP_S,
                       "sim_node to take the new controller's commands")
-    ok, message = observer.trigger("restore")
+    # the killed controller's restore server stays in the graph until its DDS lease expires: a
+    # request sent while the client is matched only with that one is never answered, so ask again
+    # (as an operator would) until the new server answers
+    for attempt in range(8):
+        try:
+            ok, message = observer.trigger("restore", timeout=15.0)
+            break
+        except AssertionError as exc:
+            assert "did not answer" in str(exc), exc
+    else:
+        raise AssertionError("restore never answered after the controller restart")
     assert ok and "levitated" in message, message
     assert "restore" in [e["kind"] for e in _events(observer, n)], "power back on with the new controller"
 
