@@ -146,6 +146,12 @@ class SessionOptions:
     chunk_duration: float = 0.2      # s (sim), <= 1 s
     compression: str = "zstd"
     queue_size: int = 50000
+    # Topics reach the DAQ in their own order and with their own delay: under lockstep load the
+    # power_cut event arrived up to ~45 ms of sim time after the loop samples of its instant (1.5 s
+    # wall at ~3000 samples/s, tests/faults). The pre-trigger ring therefore keeps this much sim
+    # time beyond pre_trigger, and a triggered bag stays open this long past its window end
+    # (writing only what falls inside the window).
+    arrival_slack: float = 0.1       # s (sim)
 
 
 def run_name(catcher: str, label: str = "", when: _dt.datetime | None = None) -> str:
@@ -199,8 +205,6 @@ class DaqSession:
         t_ns = message_time_ns(topic, msgtype, msg) if msg is not None else None
         if t_ns is None:
             t_ns = now_ns if now_ns is not None else (self.latest_ns or 0)
-        if self.recorder is not None and self.stop_at_ns is not None and t_ns > self.stop_at_ns:
-            self.stop_recording(reason="post-trigger window complete")
         outputs = []
         if topic == TRUTH_TOPIC:
             cols, rows = self.codec.batch(msg)
@@ -263,7 +267,7 @@ class DaqSession:
         if self.recorder is not None:
             # topics arrive in their own order: a message stamped before the trigger window that
             # arrives after the trigger (e.g. a delayed probe sample) belongs to no bag
-            if t_ns >= self.window_start_ns:
+            if t_ns >= self.window_start_ns and (self.stop_at_ns is None or t_ns <= self.stop_at_ns):
                 self.recorder.write(topic, t_ns, data)
         elif self.opt.pre_trigger > 0:
             self.ring.append((topic, t_ns, data))
@@ -271,11 +275,13 @@ class DaqSession:
     def _advance(self, t_ns):
         if self.latest_ns is None or t_ns > self.latest_ns:
             self.latest_ns = t_ns
-        horizon = self.latest_ns - int(self.opt.pre_trigger * 1e9)
+        slack = int(self.opt.arrival_slack * 1e9)
+        horizon = self.latest_ns - int(self.opt.pre_trigger * 1e9) - slack
         ring = self.ring
         while ring and ring[0][1] < horizon:
             ring.popleft()
-        if self.recorder is not None and self.stop_at_ns is not None and self.latest_ns > self.stop_at_ns:
+        if (self.recorder is not None and self.stop_at_ns is not None
+                and self.latest_ns > self.stop_at_ns + slack):
             self.stop_recording(reason="post-trigger window complete")
         if self.recorder is not None and self.recorder.status.state == "failed":
             # the writer thread stopped on a write error and salvaged the bag: report, keep serving

@@ -106,6 +106,8 @@ NODE_PARAMETERS = {
     "record_truth": (True, "bool", "record the plant's truth topics", None, False),
     "record_controller": (True, "bool", "record /amb/sensor_voltage and /amb/control_current", None, False),
     "record_plant": (True, "bool", "record /amb/events and /diagnostics", None, False),
+    "arrival_slack_s": (0.1, "double", "sim time the pre-trigger ring keeps beyond pre_trigger_s and a triggered "
+                        "bag stays open past its window, for topics that arrive late (s)", (0.0, 10.0), False),
     "chunk_duration_s": (0.2, "double", "sim time per MCAP chunk: a killed recorder loses at most this (s)",
                          (0.001, 1.0), False),
     "compression": ("zstd", "string", "MCAP chunk compression: zstd | lz4 | none", None, False),
@@ -223,7 +225,7 @@ class DaqNode(Node):
                               post_trigger=p["post_trigger_s"], record_truth=p["record_truth"],
                               record_controller=p["record_controller"], record_plant=p["record_plant"],
                               chunk_duration=p["chunk_duration_s"], compression=p["compression"],
-                              queue_size=p["queue_size"])
+                              queue_size=p["queue_size"], arrival_slack=p["arrival_slack_s"])
 
     def _on_set(self, params):
         new = self._values()

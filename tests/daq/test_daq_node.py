@@ -116,7 +116,7 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
                           f"post_trigger_s:={post}", "chunk_duration_s:=0.02", log=tmp_path / "node.log")
     try:
         harness.ready()
-        harness.pub.play(r, t_start=r.t_cut - 0.04, t_end=r.t_cut + post + 0.02, pace=0.003)
+        harness.pub.play(r, t_start=r.t_cut - 0.04, t_end=r.t_cut + post + 0.12, pace=0.003)  # + arrival slack
         _wait(lambda: harness.status and harness.status[-1]["state"] == "closed", 60, "recording closed")
     finally:
         assert _stop(proc) == 0
