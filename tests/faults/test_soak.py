@@ -132,11 +132,9 @@ def test_the_lockstep_sequence_has_no_missing_sample(soak):
 
 
 @pytest.mark.xfail(strict=True, reason="daq_node misses /amb/sensor_voltage and /amb/control_current "
-                   "samples (100 kHz sim, ~3 kHz wall, one Python executor callback each) without counting "
-                   "them: bags report 0 lost but miss 5-15 % of the lockstep samples; some bags also miss the "
-                   "/amb/events of their window (contact/separation), and some end their truth (and the DAQ "
-                   "channels made from it) a few ms before the post-trigger end: the bag closes on the first "
-                   "message past the window, and truth batches arrive later than the loop samples")
+                   "samples (100 kHz sim, ~3 kHz wall, one Python executor callback each): bags miss 5-15 % of "
+                   "the lockstep samples (since counted: missing_samples in /daq/recording, /diagnostics WARN "
+                   "and the stop message); late topics are covered by arrival_slack_s")
 def test_every_bag_holds_every_lockstep_sample_and_event_of_its_window(soak):
     problems = []
     events = soak["events"]
