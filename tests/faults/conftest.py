@@ -1,5 +1,5 @@
-"""Fixtures of the fault tests: a private ROS domain (the pool of tests/ros/_graph.py), an observer
-node on it, and benches that are always stopped at teardown (SIGINT, SIGTERM, SIGKILL)."""
+"""Fixtures of the fault tests: benches that are always stopped at teardown (SIGINT, SIGTERM,
+SIGKILL). The private domain and the observer node come from tests/conftest.py."""
 from __future__ import annotations
 
 import sys
@@ -8,22 +8,6 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-
-from _faults import Domain, Observer  # noqa: E402
-
-
-@pytest.fixture()
-def domain():
-    d = Domain()
-    yield d
-    d.release()
-
-
-@pytest.fixture()
-def observer(domain):
-    obs = Observer(domain)
-    yield obs
-    obs.close()
 
 
 @pytest.fixture()

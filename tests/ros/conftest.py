@@ -8,21 +8,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _graph import Domain, Observer, bench  # noqa: E402
-
-
-@pytest.fixture()
-def domain():
-    d = Domain()
-    yield d
-    d.release()
-
-
-@pytest.fixture()
-def observer(domain):
-    obs = Observer(domain)
-    yield obs
-    obs.close()
+from _graph import bench  # noqa: E402
 
 
 @pytest.fixture()
