@@ -421,16 +421,16 @@ def cmd_demo(args) -> int:
         print("amb-bench demo: daq_node is not installed: the demo needs the DAQ node to record the bags "
               "(make setup installs it)", file=sys.stderr)
         return 2
-    import shutil
-    analyze = shutil.which("amb-analyze")
-    if analyze is None:
-        print("amb-bench demo: amb-analyze (the DAQ's report command) is not on PATH", file=sys.stderr)
+    if not _module_available("amb_daq.report"):
+        print("amb-bench demo: amb_daq (the DAQ's report, amb-analyze) is not installed", file=sys.stderr)
         return 2
+    # amb-analyze with this interpreter: no dependence on PATH (make demo runs .venv/bin/amb-bench)
+    analyze = [sys.executable, "-m", "amb_daq.report"]
     Path(args.bags).mkdir(parents=True, exist_ok=True)
     bags = {}
     for catcher in ("ddcb", "sdcb"):
         bags[catcher] = run_recorded_drop(catcher, args)
-    cmd = [analyze, bags["ddcb"], "--compare", bags["sdcb"]]
+    cmd = analyze + [bags["ddcb"], "--compare", bags["sdcb"]]
     print("amb-bench demo: " + " ".join(cmd), flush=True)
     rc = subprocess.call(cmd)
     if rc != 0:
