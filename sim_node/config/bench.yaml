@@ -1,8 +1,7 @@
 # The bench's one ROS parameters file: the three nodes, the paper's defaults.
-# Physics (rotor, AMB, catcher bearings, probe chain, controller defaults) comes from
-# amb_plant/params/paper.yaml, the single source of the paper's numbers: the controller gains
-# below repeat its values (tests/ros/test_params.py keeps them equal) so that a user sees and can
-# change them here. Every key is declared by its node with a descriptor (type, range, unit):
+# Physics (rotor, AMB, catcher bearings, probe chain, controller gains) comes from
+# amb_plant/params/paper.yaml, the single source of the paper's numbers: the nodes take their
+# defaults from it, and this file does not repeat them (tests/ros/test_params.py checks that). Every key is declared by its node with a descriptor (type, range, unit):
 # a bad value stops the node with one line naming the parameter, the value and the range.
 /**:
   ros__parameters:
@@ -32,14 +31,11 @@
 
 /**/controller_node:
   ros__parameters:
-    kp: 2.3                       # V/V
-    ki_per_s: 10.0                # 1/s
-    kd_s: 0.0014                  # s
-    tau_d_s: 7.0e-5               # s
-    amplifier_gain_A_per_V: 0.4   # A/V
-    setpoint_V: 2.5               # V
-    current_limit_A: 1.0          # A, <= bias_current_A
-    bias_current_A: 1.0           # A (paper.yaml amb.bias_current_A)
+    # PID gains and amplifier: defaults from paper.yaml (controller.*, amb.bias_current_A); set
+    # them here only to depart from the paper, e.g.
+    #   kp: 2.3                     # V/V      ki_per_s: 10.0   # 1/s     kd_s: 0.0014   # s
+    #   tau_d_s: 7.0e-5             # s        amplifier_gain_A_per_V: 0.4             # A/V
+    #   setpoint_V: 2.5             # V        current_limit_A: 1.0   # A, <= bias_current_A
     immediate_cut: false          # false = cut at the next pass of the lowest orbit point (the paper)
     fail_timeout_s: 10.0
     restore_timeout_s: 60.0

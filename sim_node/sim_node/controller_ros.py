@@ -66,7 +66,7 @@ def controller_specs(params, with_rate: bool = True) -> list[Spec]:
     ]
     if with_rate:
         specs.append(Spec("sample_rate_hz", float, c.sample_rate, "Hz", "controller sample rate (the plant's "
-                          "sample rate must match); 50 kHz = tau_d/3.5", 1e3, 1e6, read_only=True))
+                          "sample rate must match); paper.yaml: 100 kHz = tau_d/7", 1e3, 1e6, read_only=True))
     return specs
 
 

@@ -1,4 +1,4 @@
-"""Parameters: the bench's file holds the paper's values, every parameter has a descriptor, a bad
+"""Parameters: the nodes take the paper's values from paper.yaml, every parameter has a descriptor, a bad
 value in the file stops the node with one line, a bad value at run time is refused."""
 from __future__ import annotations
 
@@ -14,14 +14,20 @@ from sim_node.bringup import default_params_file
 from _graph import STARTUP_S
 
 
-def test_bench_file_repeats_the_paper_values(params):
+def test_bench_file_takes_the_paper_values_from_the_one_parameter_file(params):
+    """The ROS parameters file does not repeat paper.yaml's numbers; the nodes default to them."""
+    from sim_node.controller_ros import controller_specs
     tree = yaml.safe_load(default_params_file().read_text())
     ctrl = tree["/**/controller_node"]["ros__parameters"]
+    physics = {"kp", "ki_per_s", "kd_s", "tau_d_s", "amplifier_gain_A_per_V", "setpoint_V", "current_limit_A",
+               "bias_current_A", "sample_rate_hz"}
+    assert not physics & set(ctrl)
+    defaults = {s.name: s.default for s in controller_specs(params)}
     c = params.controller
-    assert ctrl["kp"] == c.kp and ctrl["ki_per_s"] == c.ki and ctrl["kd_s"] == c.kd
-    assert ctrl["tau_d_s"] == c.tau_d and ctrl["amplifier_gain_A_per_V"] == c.amplifier_gain
-    assert ctrl["setpoint_V"] == c.setpoint and ctrl["current_limit_A"] == c.current_limit
-    assert ctrl["bias_current_A"] == params.amb.bias_current
+    assert (defaults["kp"], defaults["ki_per_s"], defaults["kd_s"], defaults["tau_d_s"]) == (c.kp, c.ki, c.kd, c.tau_d)
+    assert defaults["amplifier_gain_A_per_V"] == c.amplifier_gain and defaults["setpoint_V"] == c.setpoint
+    assert defaults["current_limit_A"] == c.current_limit and defaults["bias_current_A"] == params.amb.bias_current
+    assert defaults["sample_rate_hz"] == c.sample_rate
     assert tree["/**"]["ros__parameters"]["use_sim_time"] is True
 
 
