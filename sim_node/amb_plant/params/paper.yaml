@@ -41,9 +41,9 @@ controller:
   setpoint_V: 2.5                    # probe voltage of the centred rotor (eq. 1)
   # ASSUMPTION: sample rate of the digital controller. tau_d = 70 us needs Ts well below it, and
   # the zero-order hold adds a phase lag w*Ts/2 that raises the loop's stiffness: measured on the
-  # simulated loop at 400 Hz, k is +5.0 % off eq. 4 at 50 kHz and +2.5 % at 100 kHz
-  # (tests/physics/test_amb_loop.py). 100 kHz (Ts = 10 us = tau_d/7) keeps eq. 4 within 3 % at
-  # 50-400 Hz.
+  # simulated loop at 400 Hz, k is +5.0 % off eq. 4 at 50 kHz and +3.3 % at 100 kHz (c: -3.1 %,
+  # -2.0 %; identified as in tests/physics/test_amb_loop.py). 100 kHz (Ts = 10 us = tau_d/7) keeps
+  # eq. 4 within 3.5 % at 50-400 Hz.
   sample_rate_hz: 100000.0
   # ASSUMPTION: differential coils with bias I0 cannot drive a control current above I0 in
   # magnitude (one coil current would become negative): the amplifier saturates at |i_c| = I0.
