@@ -179,6 +179,7 @@ def test_tableau_order_conditions(method):
     weights those of the embedded one, and the dense output reproduces the step at theta = 1."""
     c, a, b, e, order, dense = tableau(method)
     np.testing.assert_allclose(a.sum(axis=1), c, atol=1e-15)
+    np.testing.assert_array_equal(a[-1], b)        # FSAL: the stepper takes the last stage as y1
     p = 5 if method == METHOD_DOPRI5 else 3
     conds = [(b.sum(), 1.0), (b @ c, 1 / 2), (b @ c ** 2, 1 / 3), (b @ (a @ c), 1 / 6)]
     if p >= 4:

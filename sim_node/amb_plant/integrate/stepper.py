@@ -96,10 +96,13 @@ def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytm
 
 
 @njit(cache=True, error_model="numpy")
-def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, b, e, dense, n_stages, err_order,
+def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, err_order,
               hermite, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
               stats, max_steps):
     """Advance y (in place) from t towards t_end. Returns (status, t, h, event, out_n, out_next).
+
+    The pairs are FSAL: the last row of ``a`` holds the propagated weights, so the last stage is
+    the new solution and no separate weight vector is needed.
 
     ``f0``/``aux0`` hold f(t, y) and its outputs when ``fsal_valid`` (else recomputed).
     Output rows (``out_t[i]``, ``out_y[i]``) are written at ``out_next``, ``out_next + out_dt``, ...

@@ -170,8 +170,8 @@ class Plant:
             raise ValueError(f"rtol = {self.rtol!r} is out of range: accepted [1e-13, 1e-2]")
         self.atol = self.rtol * state_scales(params)
         self.method = method or params.simulation.method
-        c, a, b, e, order, dense = tableau(method_id(self.method))
-        self._tab = (c, a, b, e, dense, len(c), order, dense.shape[0] == 0)
+        c, a, _, e, order, dense = tableau(method_id(self.method))
+        self._tab = (c, a, e, dense, len(c), order, dense.shape[0] == 0)
         self.y = np.zeros(L.N_STATE)
         self.t = 0.0
         self.h = 1e-6
@@ -222,7 +222,7 @@ class Plant:
         Raises :class:`PlantError` when the integrator cannot proceed; the state then is the
         last good one, at ``self.t``.
         """
-        c, a, b, e, dense, n_stages, order, hermite = self._tab
+        c, a, e, dense, n_stages, order, hermite = self._tab
         if recorder is not None:
             out_dt, out_t, out_y = recorder.dt, recorder.buf_t, recorder.buf_y
         else:
@@ -233,7 +233,7 @@ class Plant:
                 out_n, out_next = recorder.n, recorder.next_time
             status, t, h, ev, out_n, out_next = S.integrate(
                 self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol, self.atol,
-                c, a, b, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
+                c, a, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
                 self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats, self.max_steps_per_call)
             self.t = t
             self.h = h
