@@ -69,21 +69,29 @@ def _true_edges(theta_inv, n_stripes, t_end, theta_end):
     return np.array([theta_inv(2 * math.pi * k / n_stripes) for k in ks])
 
 
+def _checked_within_bound(est, update_times, estimates, edges, fs, mean_speed):
+    """Check every estimate against the exact mean speed between the true edges it used (edges
+    detected at the first sample after them), within the estimator's quantisation bound.
+    Returns how many estimates were checked."""
+    det = np.ceil(edges * fs - 1e-9) / fs
+    checked = 0
+    for t_u, w_u in zip(update_times, estimates):
+        sel = _selected(det, t_u)
+        if sel is None:
+            continue
+        t_first, t_last = edges[sel[0]], edges[sel[-1]]
+        w_ref = mean_speed(t_first, t_last)
+        assert abs(w_u - w_ref) <= est.quantisation_bound(w_ref, t_last - t_first) + 1e-9
+        checked += 1
+    return checked
+
+
 @pytest.mark.parametrize("omega", [50.0, 400.0, 1256.6])
 def test_stripe_speed_of_a_constant_speed_within_quantisation(omega):
     fs, n = 50e3, 8
     est, tu, w = _run_estimator(lambda t: omega * t, fs, n, 0.1)
     edges = _true_edges(lambda th: th / omega, n, 0.1, omega * 0.1)
-    det = np.ceil(edges * fs - 1e-9) / fs
-    checked = 0
-    for t_u, w_u in zip(tu, w):
-        sel = _selected(det, t_u)
-        if sel is None:
-            continue
-        span = edges[sel[-1]] - edges[sel[0]]
-        assert abs(w_u - omega) <= est.quantisation_bound(omega, span) + 1e-9
-        checked += 1
-    assert checked > 50
+    assert _checked_within_bound(est, tu, w, edges, fs, lambda t_first, t_last: omega) > 50
 
 
 def test_stripe_speed_of_a_ramp_within_quantisation():
@@ -97,17 +105,9 @@ def test_stripe_speed_of_a_ramp_within_quantisation():
         return (-w0 + math.sqrt(w0 * w0 + 2 * alpha * th)) / alpha
     est, tu, w = _run_estimator(theta, fs, n, 0.1)
     edges = _true_edges(theta_inv, n, 0.1, theta(0.1))
-    det = np.ceil(edges * fs - 1e-9) / fs
-    checked = 0
-    for t_u, w_u in zip(tu, w):
-        sel = _selected(det, t_u)
-        if sel is None:
-            continue
-        t_first, t_last = edges[sel[0]], edges[sel[-1]]
-        w_avg = w0 + alpha * 0.5 * (t_first + t_last)     # exact mean speed of a linear ramp
-        assert abs(w_u - w_avg) <= est.quantisation_bound(w_avg, t_last - t_first) + 1e-9
-        checked += 1
-    assert checked > 50
+    # exact mean speed of a linear ramp between the first and last edge used
+    assert _checked_within_bound(est, tu, w, edges, fs,
+                                 lambda t_first, t_last: w0 + alpha * 0.5 * (t_first + t_last)) > 50
 
 
 def test_stripe_speed_reads_zero_after_timeout_and_decays_when_edges_are_late():
