@@ -127,6 +127,8 @@ def test_killed_plant_the_others_wait_and_report_and_a_new_plant_session_works(t
     benches.append(sim)
     ok, message = observer.trigger("restore")
     assert ok and "levitated" in message, message
+    # the new plant's events come from a new publisher: allow DDS to deliver them before reading
+    observer.wait_for(lambda: len(_events(observer, n)) > 0, 10, "the new plant session's first event")
     new = _events(observer, n)
     assert [e["kind"] for e in new][:1] == ["start"], new
     assert "power_cut" not in [e["kind"] for e in new], \
