@@ -87,7 +87,7 @@ def test_ball_load_with_centrifugal_force_matches_bisection(params):
     for fc in (0.0, 0.01, 0.13, 2.0):
         free = co * fc ** (2 / 3)
         for delta in (0.5 * free, 1.001 * free + 1e-12, 1e-7, 1e-6, 5e-6, 2e-5):
-            q = ball_load(delta, ci, co, fc, free)
+            q = ball_load(delta, ci, co, fc)
             ref = ball_load_reference(delta, layer.k_inner, layer.k_outer, fc)
             assert q == pytest.approx(ref, rel=1e-9, abs=1e-12)
             if delta <= free:

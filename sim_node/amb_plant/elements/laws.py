@@ -40,40 +40,60 @@ def contact_potential(penetration, stiffness):
 
 
 @njit(cache=True, error_model="numpy")
-def ball_load(approach, compliance_inner, compliance_outer, centrifugal, free_approach):
+def ball_load(approach, compliance_inner, compliance_outer, centrifugal):
     """Inner-race load Q_i (N) of one ball, eqs. 18 and 20.
 
     Solves (Q_i/k_i)^(2/3) + ((Q_i + F_c)/k_o)^(2/3) = delta for Q_i >= 0, where ``approach``
     delta (m) is the geometric interference of eq. 19 and ``centrifugal`` F_c (N) presses the
-    ball onto the outer race. ``compliance_inner`` = k_i^(-2/3), ``compliance_outer`` =
-    k_o^(-2/3) (m/N^(2/3)); ``free_approach`` = k_o^(-2/3) F_c^(2/3) is the outer approach under
-    F_c alone: a ball with delta <= free_approach does not touch the inner race.
+    ball onto the outer race. ``compliance_inner`` c_i = k_i^(-2/3), ``compliance_outer`` c_o =
+    k_o^(-2/3) (m/N^(2/3)). The outer approach under F_c alone is delta_free = c_o F_c^(2/3):
+    a ball with delta <= delta_free does not touch the inner race (Q_i = 0), tested without a
+    cube root as delta^3 <= c_o^3 F_c^2.
 
-    Newton's method in w = Q_i^(2/3), where the equation reads
-    f(w) = c_i w + c_o (w^1.5 + F_c)^(2/3) - delta = 0 (exactly linear for F_c = 0). f is convex
-    and increasing, and w0 = delta / (c_i + c_o) has f(w0) >= 0: the iterates fall monotonically
-    to the root, in one step when F_c = 0 and two or three otherwise (stopping at a relative
-    step of 1e-10, far below the integrator's tolerances; the tests compare with bisection).
+    With s = Q_i^(2/3) the inner approach is c_i s and the outer one fixes
+    (Q_i + F_c)^(2/3) = (delta - c_i s) / c_o, so the equilibrium reads
+    h(s) = ((delta - c_i s) / c_o)^(3/2) - s^(3/2) - F_c = 0, a decreasing function with its
+    root in [0, delta / (c_i + c_o)] (h > 0 at s = 0 because delta > delta_free, h = -F_c at
+    the right end, which is the F_c = 0 root). Newton's method from the right end, kept inside
+    that bracket (bisection if a step leaves it), needs square roots only - no cube root or
+    power, which dominated the cost of the right-hand side: exact for F_c = 0, two or three
+    steps for the centrifugal loads of the 61801/61805 rows. It stops after a Newton step below
+    3e-5 relative: with quadratic convergence e_next <= C e^2 (C <= 0.05 measured over the loads
+    and centrifugal forces of a drop) the error left is below 5e-11 relative (the tests compare
+    with bisection to 1e-9). Q_i = s sqrt(s) has no cancellation even for a barely touching ball.
     """
-    if approach <= free_approach:
-        return 0.0
     ci = compliance_inner
     co = compliance_outer
-    w = approach / (ci + co)
-    if centrifugal <= 0.0:
-        return w * math.sqrt(w)
-    for _ in range(30):
-        sw = math.sqrt(w)
-        r = np.cbrt(w * sw + centrifugal)
-        f = ci * w + co * r * r - approach
-        df = ci + co * sw / r
-        step = f / df
-        w -= step
-        if step <= 1e-10 * w:
-            break
-    if w <= 0.0:
+    if approach <= 0.0 or approach * approach * approach <= co * co * co * centrifugal * centrifugal:
         return 0.0
-    return w * math.sqrt(w)
+    s = approach / (ci + co)                    # the F_c = 0 root
+    rs = math.sqrt(s)
+    if centrifugal <= 0.0:
+        return s * rs
+    inv_co = 1.0 / co
+    ratio = ci * inv_co
+    # first Newton step from the F_c = 0 root, where h = -F_c and (Q_i + F_c)^(1/3) = s^(1/2)
+    hi = s
+    lo = 0.0
+    s -= centrifugal / (1.5 * (1.0 + ratio) * rs)
+    if s <= 0.0:
+        s = 0.5 * hi
+    for _ in range(60):
+        b2 = (approach - ci * s) * inv_co       # (Q_i + F_c)^(2/3)
+        b = math.sqrt(b2)
+        rs = math.sqrt(s)
+        h = b2 * b - s * rs - centrifugal
+        if h > 0.0:
+            lo = s
+        else:
+            hi = s
+        step = h / (-1.5 * (ratio * b + rs))
+        if abs(step) <= 3e-5 * s:
+            s -= step
+            break
+        nxt = s - step
+        s = nxt if lo < nxt < hi else 0.5 * (lo + hi)
+    return s * math.sqrt(s)
 
 
 def ball_load_reference(approach, k_inner, k_outer, centrifugal):
