@@ -78,11 +78,12 @@ def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
         t3 = t2 * theta
         t4 = t3 * theta
         for i in range(n):
-            acc = 0.0
-            for s in range(n_stages):
-                w = dense[s, 0] * theta + dense[s, 1] * t2 + dense[s, 2] * t3 + dense[s, 3] * t4
-                acc += w * k[s, i]
-            out[i] = y0[i] + h * acc
+            out[i] = y0[i]
+        for s in range(n_stages):
+            w = h * (dense[s, 0] * theta + dense[s, 1] * t2 + dense[s, 2] * t3 + dense[s, 3] * t4)
+            if w != 0.0:
+                for i in range(n):
+                    out[i] += w * k[s, i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -115,6 +116,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
     fnew = np.empty(n)
     auxnew = np.empty(aux0.shape[0])
     ytmp = np.empty(n)
+    errvec = np.empty(n)
     ftmp = np.empty(n)
     auxtmp = np.empty(aux0.shape[0])
     g0 = np.empty(L.N_EVENT)
@@ -156,11 +158,14 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
         for i in range(n):
             k[0, i] = f0[i]
         for s in range(1, n_stages):
+            # y + h sum_j a_sj k_j, written as whole-vector updates (contiguous rows of k)
             for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += a[s, j] * k[j, i]
-                ystage[i] = y[i] + h * acc
+                ystage[i] = y[i]
+            for j in range(s):
+                coef = h * a[s, j]
+                if coef != 0.0:
+                    for i in range(n):
+                        ystage[i] += coef * k[j, i]
             if s == n_stages - 1:
                 # FSAL: the last stage is evaluated at the propagated solution
                 for i in range(n):
@@ -175,13 +180,17 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
         stats[STAT_RHS] += n_stages - 1
 
         # error estimate
+        for i in range(n):
+            errvec[i] = 0.0
+        for s in range(n_stages):
+            coef = h * e[s]
+            if coef != 0.0:
+                for i in range(n):
+                    errvec[i] += coef * k[s, i]
         acc_norm = 0.0
         finite = True
         for i in range(n):
-            err = 0.0
-            for s in range(n_stages):
-                err += e[s] * k[s, i]
-            err *= h
+            err = errvec[i]
             scale = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
             r = err / scale
             acc_norm += r * r

@@ -71,10 +71,21 @@ _P_NAMES = (
     "rub_share", "drag_share_inner",
     # variant switches
     "single_decker",          # 1: SDCB (intermediate race fixed to the housing), 0: DDCB
+    # reciprocals of the entries above, derived when packing (the compiled model multiplies)
+    "inv_rotor_mass", "inv_rotor_transverse_moi", "inv_rotor_polar_moi",
+    "inv_inner_race_mass", "inv_inner_race_moi", "inv_mid_race_mass", "inv_mid_race_moi",
+    "inv_drag_regularisation_speed", "inv_heat_capacity_inner", "inv_heat_capacity_mid",
+    "inv_heat_capacity_housing",
 )
 P = type("P", (), {name: i for i, name in enumerate(_P_NAMES)})
-N_PARAM = len(_P_NAMES)
 globals().update({"P_" + name.upper(): i for i, name in enumerate(_P_NAMES)})
+#: Ball directions of each row in the cage frame, cos(2 pi j / Z) then sin(2 pi j / Z) for
+#: j < Z, each block MAX_BALLS long (the accepted range of ``balls`` in the YAML ends there).
+#: With them every ball's direction is one independent rotation by the cage angle.
+MAX_BALLS = 200
+P_IB_DIRECTIONS = len(_P_NAMES)
+P_OB_DIRECTIONS = P_IB_DIRECTIONS + 2 * MAX_BALLS
+N_PARAM = P_OB_DIRECTIONS + 2 * MAX_BALLS
 
 # ---- auxiliary outputs per catcher bearing (computed with the derivative) -----------------
 AUX_NORMAL_FORCE = 0        # F_n (N), eq. 11

@@ -88,6 +88,10 @@ def pack_parameters(params, catcher: str) -> np.ndarray:
         hz = bearing_layer(params, layer)
         put(prefix + "_count", b.count)
         put(prefix + "_balls", b.balls)
+        start = L.P_IB_DIRECTIONS if prefix == "ib" else L.P_OB_DIRECTIONS
+        pitch = 2.0 * np.pi * np.arange(b.balls) / b.balls
+        v[start:start + b.balls] = np.cos(pitch)
+        v[start + L.MAX_BALLS:start + L.MAX_BALLS + b.balls] = np.sin(pitch)
         put(prefix + "_ball_diameter", b.ball_diameter)
         put(prefix + "_pitch_diameter", b.pitch_diameter)
         put(prefix + "_ball_mass", b.ball_mass)
@@ -116,6 +120,10 @@ def pack_parameters(params, catcher: str) -> np.ndarray:
     put("rub_share", th.rub_heat_share_to_bearing)
     put("drag_share_inner", th.drag_heat_share_to_inner_race)
     put("single_decker", 1.0 if sdcb else 0.0)
+    for name in ("rotor_mass", "rotor_transverse_moi", "rotor_polar_moi", "inner_race_mass", "inner_race_moi",
+                 "mid_race_mass", "mid_race_moi", "drag_regularisation_speed", "heat_capacity_inner",
+                 "heat_capacity_mid", "heat_capacity_housing"):
+        put("inv_" + name, 1.0 / v[getattr(L, "P_" + name.upper())])
     return v
 
 

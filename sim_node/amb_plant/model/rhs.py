@@ -31,58 +31,57 @@ from numba import njit
 
 from ..elements.laws import ball_load, cage_speeds, contact_normal_force, palmgren_torque
 from . import layout as L
+from .layout import MAX_BALLS
 
-_TWO_PI = 2.0 * math.pi
 WORK_SIZE = 24
 
 
 @njit(cache=True, error_model="numpy")
-def _layer_forces(rel_x, rel_y, cage_angle, balls, clearance, c_in, c_out, centrifugal):
+def _layer_forces(rel_x, rel_y, cage_angle, balls, p, directions, clearance, c_in, c_out, centrifugal):
     """Sum of inner-race ball loads of one bearing row: returns (F_x, F_y, loaded, max_load).
 
     Ball j sits at psi_j = cage_angle + 2 pi j / Z. Its approach (eq. 19) is
-    (relative displacement of inner w.r.t. outer race) . (cos psi, sin psi) - radial clearance
-    = r cos(psi - phi) - c_r, with (r, phi) the polar form of the relative displacement. Only balls
-    with r cos(psi - phi) - c_r > delta_free (the approach the centrifugal load alone takes up)
-    touch the inner race, i.e. |psi - phi| < beta = acos((c_r + delta_free) / r): the loop visits
-    exactly those (every other ball carries nothing), which keeps the cost per row at the loaded
-    balls. The returned force is that of the balls on the *outer* race (minus that on the inner).
+    (relative displacement of inner w.r.t. outer race) . (cos psi_j, sin psi_j) - radial
+    clearance. Only balls whose approach exceeds delta_free = c_o F_c^(2/3) (what the centrifugal
+    load alone takes up at the outer contact) touch the inner race: with r the length of the
+    relative displacement no ball does while r <= c_r + delta_free, tested without a cube root
+    as (r - c_r)^3 <= c_o^3 F_c^2. Otherwise every ball is visited: the relative displacement is
+    turned into the cage frame once (one sine/cosine pair per row) and dotted with the ball
+    directions (cos, sin)(2 pi j / Z) tabulated in ``p`` from index ``directions`` (see
+    :data:`amb_plant.model.layout.MAX_BALLS`), so no inverse trigonometry and no chain of
+    rotations. The returned force is that of the balls on the *outer* race (minus that on the
+    inner), in the housing frame.
     """
     fx = 0.0
     fy = 0.0
     loaded = 0
     qmax = 0.0
-    if centrifugal > 0.0:
-        cb = np.cbrt(centrifugal)
-        free = c_out * cb * cb
-    else:
-        free = 0.0
-    r = math.sqrt(rel_x * rel_x + rel_y * rel_y)
-    threshold = clearance + free
-    if r <= threshold:
+    gap = math.sqrt(rel_x * rel_x + rel_y * rel_y) - clearance
+    if gap <= 0.0 or gap * gap * gap <= c_out * c_out * c_out * centrifugal * centrifugal:
         return fx, fy, loaded, qmax
+    cc = math.cos(cage_angle)
+    sc = math.sin(cage_angle)
+    # relative displacement in the cage frame
+    u = rel_x * cc + rel_y * sc
+    v = rel_y * cc - rel_x * sc
+    su = 0.0
+    sv = 0.0
     n = int(balls)
-    dpsi = _TWO_PI / n
-    phi = math.atan2(rel_y, rel_x)
-    beta = math.acos(threshold / r)
-    j0 = math.ceil((phi - beta - cage_angle) / dpsi)
-    j1 = math.floor((phi + beta - cage_angle) / dpsi)
-    psi = cage_angle + j0 * dpsi
-    c = math.cos(psi)
-    s = math.sin(psi)
-    cd = math.cos(dpsi)
-    sd = math.sin(dpsi)
-    for _ in range(j1 - j0 + 1):
-        approach = rel_x * c + rel_y * s - clearance
-        if approach > free:
-            q = ball_load(approach, c_in, c_out, centrifugal, free)
+    sin0 = directions + MAX_BALLS
+    for j in range(n):
+        cj = p[directions + j]
+        sj = p[sin0 + j]
+        approach = u * cj + v * sj - clearance
+        if approach > 0.0:
+            q = ball_load(approach, c_in, c_out, centrifugal)
             if q > 0.0:
-                fx += q * c
-                fy += q * s
+                su += q * cj
+                sv += q * sj
                 loaded += 1
                 if q > qmax:
                     qmax = q
-        c, s = c * cd - s * sd, s * cd + c * sd
+    fx = su * cc - sv * sc
+    fy = su * sc + sv * cc
     return fx, fy, loaded, qmax
 
 
@@ -95,6 +94,9 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     m = p[L.P_ROTOR_MASS]
     jt = p[L.P_ROTOR_TRANSVERSE_MOI]
     jz = p[L.P_ROTOR_POLAR_MOI]
+    inv_m = p[L.P_INV_ROTOR_MASS]
+    inv_jt = p[L.P_INV_ROTOR_TRANSVERSE_MOI]
+    inv_jz = p[L.P_INV_ROTOR_POLAR_MOI]
     rr = p[L.P_JOURNAL_RADIUS]
     rb = p[L.P_BORE_RADIUS]
     sdcb = p[L.P_SINGLE_DECKER] > 0.5
@@ -145,10 +147,13 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
 
     mi = p[L.P_INNER_RACE_MASS]
     jbi = p[L.P_INNER_RACE_MOI]
+    inv_mi = p[L.P_INV_INNER_RACE_MASS]
+    inv_jbi = p[L.P_INV_INNER_RACE_MOI]
+    inv_mo = p[L.P_INV_MID_RACE_MASS]
+    inv_jbo = p[L.P_INV_MID_RACE_MOI]
     mo = p[L.P_MID_RACE_MASS]
-    jbo = p[L.P_MID_RACE_MOI]
     n_ib = p[L.P_IB_COUNT]
-    reg = p[L.P_DRAG_REGULARISATION_SPEED]
+    inv_reg = p[L.P_INV_DRAG_REGULARISATION_SPEED]
 
     for k in range(2):
         b = L.ROTOR_SIZE + k * L.CB_SIZE
@@ -183,10 +188,11 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         # -- rotor / inner race contact, eqs. 11-16
         dx = xj - xi
         dy = yj - yi
-        r = math.hypot(dx, dy)
+        r = math.sqrt(dx * dx + dy * dy)
         if r > 0.0:
-            nx = dx / r
-            ny = dy / r
+            inv_r = 1.0 / r
+            nx = dx * inv_r
+            ny = dy * inv_r
         else:
             nx = 1.0
             ny = 0.0
@@ -229,7 +235,8 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
                                  p[L.P_OB_BALL_DIAMETER], p[L.P_OB_PITCH_DIAMETER])
         fc_i = 0.5 * p[L.P_IB_PITCH_DIAMETER] * p[L.P_IB_BALL_MASS] * w_ci * w_ci
         bix, biy, loaded_i, qmax_i = _layer_forces(
-            xi - xo, yi - yo, y[b + L.CB_CAGE_INNER], p[L.P_IB_BALLS], p[L.P_IB_CLEARANCE],
+            xi - xo, yi - yo, y[b + L.CB_CAGE_INNER], p[L.P_IB_BALLS], p, L.P_IB_DIRECTIONS,
+            p[L.P_IB_CLEARANCE],
             p[L.P_IB_COMPLIANCE_INNER], p[L.P_IB_COMPLIANCE_OUTER], fc_i)
         bix *= n_ib
         biy *= n_ib
@@ -244,16 +251,16 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         rel_i = w_bi - w_bo
         t_i = palmgren_torque(load, rel_i, p[L.P_IB_PITCH_DIAMETER], p[L.P_IB_STATIC_LOAD_RATING],
                               p[L.P_IB_F1], p[L.P_IB_F0], p[L.P_IB_VISCOSITY_CST], 1.0 / n_ib)
-        torque_i = t_i * math.tanh(rel_i / reg)     # on the inner race: -n_ib * torque_i
+        torque_i = t_i * math.tanh(rel_i * inv_reg)     # on the inner race: -n_ib * torque_i
         aux[a + L.AUX_TORQUE_INNER] = t_i
 
         # inner race: contact, balls, damping 2 c_bi relative to the intermediate race, torques
         c_ib = n_ib * p[L.P_IB_DAMPING]
         fxi = -cfx - bix - c_ib * (vxi - vxo) - mi * p[L.P_GRAVITY_X]
         fyi = -cfy - biy - c_ib * (vyi - vyo) - mi * p[L.P_GRAVITY_Y]
-        race_ax[k] = fxi / mi
-        race_ay[k] = fyi / mi
-        race_alpha[k] = (rb * ft - n_ib * torque_i) / jbi
+        race_ax[k] = fxi * inv_mi
+        race_ay[k] = fyi * inv_mi
+        race_alpha[k] = (rb * ft - n_ib * torque_i) * inv_jbi
         dydt[b + L.CB_INNER_X] = vxi
         dydt[b + L.CB_INNER_Y] = vyi
         dydt[b + L.CB_INNER_ANGLE] = w_bi
@@ -271,7 +278,8 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         else:
             fc_o = 0.5 * p[L.P_OB_PITCH_DIAMETER] * p[L.P_OB_BALL_MASS] * w_co * w_co
             box, boy, loaded_o, qmax_o = _layer_forces(
-                xo, yo, y[b + L.CB_CAGE_OUTER], p[L.P_OB_BALLS], p[L.P_OB_CLEARANCE],
+                xo, yo, y[b + L.CB_CAGE_OUTER], p[L.P_OB_BALLS], p, L.P_OB_DIRECTIONS,
+                p[L.P_OB_CLEARANCE],
                 p[L.P_OB_COMPLIANCE_INNER], p[L.P_OB_COMPLIANCE_OUTER], fc_o)
             box *= p[L.P_OB_COUNT]
             boy *= p[L.P_OB_COUNT]
@@ -279,17 +287,17 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
             aux[a + L.AUX_MAX_BALL_LOAD_OUTER] = qmax_o
             t_o = palmgren_torque(load, w_bo, p[L.P_OB_PITCH_DIAMETER], p[L.P_OB_STATIC_LOAD_RATING],
                                   p[L.P_OB_F1], p[L.P_OB_F0], p[L.P_OB_VISCOSITY_CST], 1.0)
-            torque_o = t_o * math.tanh(w_bo / reg)
+            torque_o = t_o * math.tanh(w_bo * inv_reg)
             aux[a + L.AUX_TORQUE_OUTER] = t_o
             c_ob = p[L.P_OB_COUNT] * p[L.P_OB_DAMPING]
             fxo = bix - box + c_ib * (vxi - vxo) - c_ob * vxo - mo * p[L.P_GRAVITY_X]
             fyo = biy - boy + c_ib * (vyi - vyo) - c_ob * vyo - mo * p[L.P_GRAVITY_Y]
             dydt[b + L.CB_MID_X] = vxo
             dydt[b + L.CB_MID_Y] = vyo
-            dydt[b + L.CB_MID_VX] = fxo / mo
-            dydt[b + L.CB_MID_VY] = fyo / mo
+            dydt[b + L.CB_MID_VX] = fxo * inv_mo
+            dydt[b + L.CB_MID_VY] = fyo * inv_mo
             dydt[b + L.CB_MID_ANGLE] = w_bo
-            dydt[b + L.CB_MID_SPEED] = (n_ib * torque_i - torque_o) / jbo
+            dydt[b + L.CB_MID_SPEED] = (n_ib * torque_i - torque_o) * inv_jbo
             dydt[b + L.CB_CAGE_OUTER] = w_co
             drag_inner_bearing = n_ib * torque_i * rel_i
             drag_outer_bearing = torque_o * w_bo
@@ -316,14 +324,14 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     th = y[L.SPIN_ANGLE]
     cth = math.cos(th)
     sth = math.sin(th)
-    spin_acc = spin_torque / jz
+    spin_acc = spin_torque * inv_jz
 
     # rotor accelerations without stick friction (gyroscopic terms G of eq. 6); the unbalance
     # term in d omega/dt is added once the final spin acceleration is known
-    def_ax = (fx + m * e * omega * omega * cth) / m
-    def_ay = (fy + m * e * omega * omega * sth) / m
-    def_tx = (mx - omega * jz * y[L.TILT_RATE_Y]) / jt
-    def_ty = (my + omega * jz * y[L.TILT_RATE_X]) / jt
+    def_ax = fx * inv_m + e * omega * omega * cth
+    def_ay = fy * inv_m + e * omega * omega * sth
+    def_tx = (mx - omega * jz * y[L.TILT_RATE_Y]) * inv_jt
+    def_ty = (my + omega * jz * y[L.TILT_RATE_X]) * inv_jt
 
     # ---- stick: friction forces lambda_k that keep d(slip_k)/dt = -slip_k / tau ---------------
     lam0 = 0.0
@@ -366,14 +374,14 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
             z = zc[k]
             cfx = -lam * tang_x[k]
             cfy = -lam * tang_y[k]
-            def_ax += cfx / m
-            def_ay += cfy / m
-            def_tx += (-z * cfy) / jt
-            def_ty += (z * cfx) / jt
-            spin_acc += -rr * lam / jz
-            race_ax[k] += lam * tang_x[k] / mi
-            race_ay[k] += lam * tang_y[k] / mi
-            race_alpha[k] += rb * lam / jbi
+            def_ax += cfx * inv_m
+            def_ay += cfy * inv_m
+            def_tx += (-z * cfy) * inv_jt
+            def_ty += (z * cfx) * inv_jt
+            spin_acc += -rr * lam * inv_jz
+            race_ax[k] += lam * tang_x[k] * inv_mi
+            race_ay[k] += lam * tang_y[k] * inv_mi
+            race_alpha[k] += rb * lam * inv_jbi
             a = k * L.AUX_CB_SIZE
             aux[a + L.AUX_FRICTION_FORCE] = lam
             aux[a + L.AUX_STICK_FORCE] = lam
@@ -421,16 +429,16 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         g_amb = p[L.P_CONDUCTANCE_AMBIENT]
         if sdcb:
             q_in = g_in * (t_in - t_h)
-            dydt[b + L.CB_TEMP_INNER] = (dydt[b + L.CB_TEMP_INNER] - q_in) / p[L.P_HEAT_CAPACITY_INNER]
-            dydt[b + L.CB_TEMP_HOUSING] = (dydt[b + L.CB_TEMP_HOUSING] + q_in - g_amb * t_h) / p[
-                L.P_HEAT_CAPACITY_HOUSING]
+            dydt[b + L.CB_TEMP_INNER] = (dydt[b + L.CB_TEMP_INNER] - q_in) * p[L.P_INV_HEAT_CAPACITY_INNER]
+            dydt[b + L.CB_TEMP_HOUSING] = ((dydt[b + L.CB_TEMP_HOUSING] + q_in - g_amb * t_h)
+                                           * p[L.P_INV_HEAT_CAPACITY_HOUSING])
         else:
             q_in = g_in * (t_in - t_mid)
             q_out = p[L.P_CONDUCTANCE_OUTER] * (t_mid - t_h)
-            dydt[b + L.CB_TEMP_INNER] = (dydt[b + L.CB_TEMP_INNER] - q_in) / p[L.P_HEAT_CAPACITY_INNER]
-            dydt[b + L.CB_TEMP_MID] = (dydt[b + L.CB_TEMP_MID] + q_in - q_out) / p[L.P_HEAT_CAPACITY_MID]
-            dydt[b + L.CB_TEMP_HOUSING] = (dydt[b + L.CB_TEMP_HOUSING] + q_out - g_amb * t_h) / p[
-                L.P_HEAT_CAPACITY_HOUSING]
+            dydt[b + L.CB_TEMP_INNER] = (dydt[b + L.CB_TEMP_INNER] - q_in) * p[L.P_INV_HEAT_CAPACITY_INNER]
+            dydt[b + L.CB_TEMP_MID] = (dydt[b + L.CB_TEMP_MID] + q_in - q_out) * p[L.P_INV_HEAT_CAPACITY_MID]
+            dydt[b + L.CB_TEMP_HOUSING] = ((dydt[b + L.CB_TEMP_HOUSING] + q_out - g_amb * t_h)
+                                           * p[L.P_INV_HEAT_CAPACITY_HOUSING])
 
 
 @njit(cache=True, error_model="numpy")
