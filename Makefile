@@ -6,6 +6,15 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat requirements.txt constraints.txt */setup.py | sha1sum | cut -c1-12)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+# Closed bench (README, "Network"): while discovery stays on the machine, Fast DDS listens on
+# loopback and shared memory only; SUBNET or a static peer opens it (amb-bench applies the same rule
+# and drops this file then); a profiles file of your own is kept.
+ifneq ($(filter LOCALHOST OFF,$(ROS_AUTOMATIC_DISCOVERY_RANGE)),)
+ifeq ($(strip $(ROS_STATIC_PEERS)$(FASTRTPS_DEFAULT_PROFILES_FILE)$(FASTDDS_DEFAULT_PROFILES_FILE)),)
+export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/sim_node/config/fastdds_localhost.xml
+export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/sim_node/config/fastdds_localhost.xml
+endif
+endif
 export PYTHONUNBUFFERED := 1
 
 .PHONY: setup test demo bench colcon clean

@@ -11,6 +11,11 @@ a ``[node]`` prefix and stops all of them on Ctrl-C (SIGINT, then SIGTERM, then 
 grace periods). If one node exits, it says which one, with its exit code and last error line,
 and stops the others. The launch file ``launch/bench.launch.py`` starts the same nodes with the
 same file for users with a ROS install.
+
+The bench is closed to other machines by default (:func:`network_env`): discovery on the machine
+only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and Fast DDS transports on loopback and shared
+memory only (``config/fastdds_localhost.xml``). ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, or a peer in
+ROS_STATIC_PEERS, opens it on purpose.
 """
 from __future__ import annotations
 
@@ -42,6 +47,91 @@ def default_params_file() -> Path:
     except Exception:   # not in an ament prefix (plain venv): use the source tree
         pass
     return Path(__file__).resolve().parent.parent / "config" / "bench.yaml"
+
+
+# ---- network: closed by default ------------------------------------------------------------------
+#: Fast DDS transports of the closed bench: loopback UDP and shared memory only (config/)
+LOCALHOST_PROFILE = "fastdds_localhost.xml"
+#: where Fast DDS looks for its XML profiles file (FASTRTPS_: Fast DDS 2.x = Jazzy; FASTDDS_: 3.x)
+PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+#: discovery ranges that keep the bench on the machine
+_CLOSED_RANGES = ("LOCALHOST", "OFF")
+_LOOPBACK_PEERS = ("localhost", "::1")
+
+
+def localhost_profile_file() -> Path:
+    """config/fastdds_localhost.xml: the installed share/sim_node copy if ROS knows the package, else the source."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        p = Path(get_package_share_directory("sim_node")) / "config" / LOCALHOST_PROFILE
+        if p.exists():
+            return p
+    except Exception:   # not in an ament prefix (plain venv): use the source tree
+        pass
+    return Path(__file__).resolve().parent.parent / "config" / LOCALHOST_PROFILE
+
+
+def _static_peers(env) -> list[str]:
+    return [p.strip() for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip()]
+
+
+def bench_is_open(env) -> bool:
+    """Whether ``env`` opens the bench to other machines on purpose (README, "Network").
+
+    Open: a discovery range other than LOCALHOST or OFF (SUBNET, SYSTEM_DEFAULT, and an empty
+    value, which rcl reads as SUBNET), or a peer in ROS_STATIC_PEERS that is not this machine's
+    loopback. An unset range counts as LOCALHOST (the bench's default).
+    """
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST") not in _CLOSED_RANGES:
+        return True
+    return any(not (p.lower() in _LOOPBACK_PEERS or p.startswith("127.")) for p in _static_peers(env))
+
+
+def network_env(env, profile=None) -> dict:
+    """A copy of ``env`` with the bench's network settings (amb-bench, the launch file).
+
+    * ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST (an explicit value is kept);
+    * closed (the default, see :func:`bench_is_open`): PROFILE_VARS name ``profile`` (default
+      :func:`localhost_profile_file`), so Fast DDS listens on loopback and shared memory only -
+      LOCALHOST alone limits the bench's own discovery, not who may connect to it;
+    * open: the bench's own profile is removed from PROFILE_VARS (the Makefile or an outer
+      amb-bench may have set it), Fast DDS's default transports apply;
+    * a profiles file of the user's own in either variable is never replaced or removed.
+    """
+    out = dict(env)
+    out.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    profile = str(profile or localhost_profile_file())
+    ours = {_resolved(p) for p in (profile, localhost_profile_file(),
+                                   Path(__file__).resolve().parent.parent / "config" / LOCALHOST_PROFILE)}
+    if any(out.get(v) and _resolved(out[v]) not in ours for v in PROFILE_VARS):
+        return out                                          # the user's own Fast DDS configuration
+    opened = bench_is_open(out)
+    for v in PROFILE_VARS:
+        if not opened:
+            out[v] = profile
+        elif out.get(v):
+            del out[v]
+    return out
+
+
+def network_summary(env) -> str:
+    """One line for amb-bench's start-up message: how the bench meets the network."""
+    rng = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    peers = ";".join(_static_peers(env))
+    profile = next((env[v] for v in PROFILE_VARS if env.get(v)), None)
+    where = f"discovery {rng or 'SUBNET'}" + (f", static peers {peers}" if peers else "")
+    if bench_is_open(env):
+        return f"network: OPEN to other machines ({where}" + (f"; Fast DDS profile {profile})" if profile else ")")
+    if profile and Path(profile).name == LOCALHOST_PROFILE:
+        return f"network: closed ({where}; loopback and shared memory only, {profile})"
+    return f"network: {where}; transports from {profile or 'Fast DDS defaults'} (not the bench's loopback profile)"
+
+
+def _resolved(path) -> str:
+    try:
+        return str(Path(path).resolve())
+    except (OSError, RuntimeError):
+        return str(path)
 
 
 def _module_available(module: str) -> bool:
@@ -122,7 +212,8 @@ class Bench:
     """The bench's nodes as processes: :meth:`start`, :meth:`check`, :meth:`stop`.
 
     ``sets`` maps 'node.param' -> value (ROS -p overrides for one node); ``nodes`` chooses which
-    nodes run (default the three). ``env`` adds environment variables (ROS_DOMAIN_ID, ...).
+    nodes run (default the three). ``env`` adds environment variables (ROS_DOMAIN_ID, ...); the
+    nodes get them through :func:`network_env` (closed to other machines unless they open it).
     """
 
     def __init__(self, params_file=None, sets=None, nodes=("sim_node", "controller_node", "daq_node"),
@@ -130,8 +221,8 @@ class Bench:
         self.params_file = Path(params_file) if params_file else default_params_file()
         self.sets = dict(sets or {})
         self.nodes = tuple(nodes)
-        self.env = {**os.environ, **(env or {})}
-        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        # closed to other machines unless env opens it on purpose (network_env, README "Network")
+        self.env = network_env({**os.environ, **(env or {})})
         self.env["PYTHONUNBUFFERED"] = "1"
         self.out = out
         self.namespace = namespace
@@ -304,6 +395,7 @@ def cmd_up(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     print(f"amb-bench: starting {', '.join(nodes)} in namespace /amb with {bench.params_file}", flush=True)
+    print(f"amb-bench: {network_summary(bench.env)}", flush=True)
     bench.start()
     code = 0
     while stop["sig"] is None:
@@ -461,6 +553,11 @@ def main(argv=None) -> int:
     demo.add_argument("--timeout", type=float, default=1800.0, help="wall seconds allowed per step")
     demo.add_argument("--verbose", action="store_true", help="stream the nodes' logs")
     args = ap.parse_args(argv)
+    # this process's own participant (fail, restore, the demo's client) follows the bench's rule
+    env = network_env(os.environ)
+    for key in set(os.environ) - set(env):
+        del os.environ[key]
+    os.environ.update(env)
     if args.cmd == "up":
         return cmd_up(args)
     if args.cmd in ("fail", "restore"):

@@ -4,10 +4,14 @@ TEST-NET-1, 192.0.2.0/24, which exist only inside these namespaces and are never
 * distributed on purpose (README: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and the same ROS_DOMAIN_ID on
   both): controller_node in one namespace, sim_node and daq_node in the other; the loop levitates
   across the veth, /amb/fail from the controller's side drops the rotor, the DAQ records it;
-* the default (localhost-only discovery): a "laptop" in the other namespace on the same domain -
-  listening on the subnet, on localhost, or naming the bench's address in ROS_STATIC_PEERS - does
-  not see the bench and cannot trip it; neither does a node on the bench's own machine with another
-  ROS_DOMAIN_ID.
+* the default, closed bench (localhost-only discovery, Fast DDS on loopback and shared memory
+  only: sim_node/config/fastdds_localhost.xml via sim_node.bringup.network_env): a "laptop" in the
+  other namespace on the same domain - listening on the subnet, on localhost, or naming the
+  bench's address in ROS_STATIC_PEERS - does not see the bench and cannot trip it; neither does a
+  node on the bench's own machine with another ROS_DOMAIN_ID. Every socket the bench's nodes listen
+  on is bound to 127.0.0.1. Positive control: with localhost-only discovery but Fast DDS's default
+  transports (the guard before the profile), the ROS_STATIC_PEERS laptop does trip the bench;
+* the rule that decides closed or open (network_env), without namespaces.
 """
 from __future__ import annotations
 
@@ -21,6 +25,7 @@ from pathlib import Path
 import pytest
 
 from _faults import STARTUP_S, Bench, Domain, deserialize, read_bag_raw, run_cli
+from sim_node.bringup import PROFILE_VARS, bench_is_open, localhost_profile_file, network_env
 
 A_ADDR, B_ADDR = "192.0.2.1", "192.0.2.2"
 
@@ -115,6 +120,8 @@ def test_controller_in_one_namespace_plant_and_daq_in_the_other(netns_pair, doma
         sent = _tx_bytes(a, va) - tx0
         assert sent > 1_000_000, f"the controller's side sent only {sent} B over the veth"
         assert rig.check() is None and ctl.check() is None
+        # opened on purpose: Fast DDS's default transports, not the bench's loopback profile
+        assert not any(b_.env.get(v) for b_ in (rig, ctl) for v in PROFILE_VARS)
         # the controller's namespace has no route to anything but its peer
         assert "192.0.2.0/24" in _ip("-n", a, "route").stdout and "default" not in _ip("-n", a, "route").stdout
     finally:
@@ -122,14 +129,34 @@ def test_controller_in_one_namespace_plant_and_daq_in_the_other(netns_pair, doma
         rig.stop()
 
 
-def _laptops_try_to_fail(domain, b, laptops):
-    """Start the bench (defaults) in namespace ``b``; every laptop calls fail at once; returns
-    {what: (exit code, output)} and the bench's answer to restore afterwards."""
-    rig = NetnsBench(b, nodes=("sim_node", "controller_node"), env=domain.env(), out=False)   # the defaults
+def _bench_sockets(ns, pids):
+    """(address, port) of every UDP socket the processes ``pids`` hold in namespace ``ns``, except
+    send sockets: those Fast DDS binds to port 0, so they get ports in ip_local_port_range."""
+    lo, hi = map(int, subprocess.run([*_in(ns), "cat", "/proc/sys/net/ipv4/ip_local_port_range"],
+                                     capture_output=True, text=True, check=True).stdout.split())
+    out = subprocess.run([*_in(ns), "ss", "-H", "-u", "-a", "-n", "-p"], capture_output=True, text=True,
+                         check=True).stdout
+    found = []
+    for line in out.splitlines():
+        cols = line.split()
+        if not any(f"pid={p}," in line for p in pids):
+            continue
+        addr, _, port = cols[3].rpartition(":")
+        if not lo <= int(port) <= hi:
+            found.append((addr, int(port)))
+    return found
+
+
+def _laptops_try_to_fail(domain, b, laptops, env=None):
+    """Start the bench (defaults, or ``env`` on top) in namespace ``b``; every laptop calls fail at
+    once; returns {what: (exit code, output)}, the bench's answer to restore afterwards and the
+    (address, port) of every socket its nodes listen on."""
+    rig = NetnsBench(b, nodes=("sim_node", "controller_node"), env={**domain.env(), **(env or {})}, out=False)
     try:
         rig.start()
         rc, out = run_cli(domain, "restore", prefix=_in(b))
         assert rc == 0 and "levitated" in out, f"positive control: the bench answers on its machine: {out}"
+        sockets = _bench_sockets(b, [p.proc.pid for p in rig.procs.values()])
         procs = {}
         for what, (env, ns) in laptops.items():
             e = {**os.environ, **env, "PYTHONUNBUFFERED": "1"}
@@ -138,9 +165,14 @@ def _laptops_try_to_fail(domain, b, laptops):
         results = {what: (p.communicate(timeout=120)[0], p.returncode)[::-1] for what, p in procs.items()}
         after = run_cli(domain, "restore", prefix=_in(b))
         assert rig.check() is None
-        return results, after
+        return results, after, sockets
     finally:
         rig.stop()
+
+
+def _only_loopback(sockets):
+    assert sockets, "the bench's nodes listen somewhere (ss inside the namespace)"
+    assert {addr for addr, _ in sockets} == {"127.0.0.1"}, f"listening beyond loopback: {sorted(set(sockets))}"
 
 
 def test_a_localhost_bench_is_invisible_from_another_machine_and_another_domain(netns_pair, domain):
@@ -152,23 +184,96 @@ def test_a_localhost_bench_is_invisible_from_another_machine_and_another_domain(
             "laptop, localhost discovery, same domain": (domain.env(), a),
             "bench machine, other domain": (other.env(), b),
         }
-        results, (rc, out) = _laptops_try_to_fail(domain, b, laptops)
+        results, (rc, out), sockets = _laptops_try_to_fail(domain, b, laptops)
     finally:
         other.release()
     for what, (code, text) in results.items():
         assert code == 2 and "service /amb/fail not available" in text, f"{what}: {text}"
     assert rc == 0 and "already levitated (power on" in out, f"nobody tripped the bench: {out}"
+    _only_loopback(sockets)
 
 
-@pytest.mark.xfail(strict=True, reason="ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (the bench's only guard, "
-                   "sim_node/bringup.py Bench and the Makefile) limits the bench's own discovery attempts, not "
-                   "who may connect: a node on another machine with ROS_STATIC_PEERS=<bench address> and the same "
-                   "ROS_DOMAIN_ID discovers the bench and /amb/fail cuts its power")
+def _static_peer_laptop(domain, a):
+    # another machine: Fast DDS defaults (what amb-bench leaves it with SUBNET), names the bench
+    return {"laptop, ROS_STATIC_PEERS = bench address": (
+        {**domain.env(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": B_ADDR}, a)}
+
+
 def test_a_laptop_naming_the_bench_in_static_peers_cannot_trip_it(netns_pair, domain):
     a, b, _va, _vb = netns_pair
-    laptops = {"laptop, ROS_STATIC_PEERS = bench address": (
-        {**domain.env(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": B_ADDR}, a)}
-    results, (rc, out) = _laptops_try_to_fail(domain, b, laptops)
+    results, (rc, out), sockets = _laptops_try_to_fail(domain, b, _static_peer_laptop(domain, a))
     for what, (code, text) in results.items():
         assert code == 2 and "service /amb/fail not available" in text, f"{what}: {text}"
     assert rc == 0 and "already levitated (power on" in out, f"nobody tripped the bench: {out}"
+    _only_loopback(sockets)
+
+
+def test_without_the_loopback_profile_the_static_peers_laptop_does_trip_it(netns_pair, domain, tmp_path):
+    """Positive control of the test above: LOCALHOST discovery with Fast DDS's default transports
+    (a profiles file of the user's own, which amb-bench keeps) is the guard the bench had before
+    config/fastdds_localhost.xml; the same laptop then cuts the power."""
+    a, b, _va, _vb = netns_pair
+    plain = tmp_path / "plain.xml"
+    plain.write_text('<?xml version="1.0" encoding="UTF-8"?>\n'
+                     '<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>'
+                     '<participant profile_name="plain" is_default_profile="true"/></profiles></dds>\n')
+    results, (rc, out), sockets = _laptops_try_to_fail(
+        domain, b, _static_peer_laptop(domain, a), env={v: str(plain) for v in PROFILE_VARS})
+    for what, (code, text) in results.items():
+        assert code == 0 and "message: power cut at t=" in text, f"{what}: {text}"
+    assert rc == 0 and "levitated" in out and "already" not in out, f"the laptop tripped the bench: {out}"
+    assert any(addr != "127.0.0.1" for addr, _ in sockets), sockets
+
+
+# ---- the rule (no namespaces) --------------------------------------------------------------------
+OURS = str(localhost_profile_file())
+
+
+@pytest.mark.parametrize("given, closed", [
+    ({}, True),                                                        # amb-bench's default: LOCALHOST
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, True),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}, True),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "127.0.0.1;localhost"}, True),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, False),              # the README's way to open it
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}, False),
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": ""}, False),                    # rcl reads an empty value as SUBNET
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "192.0.2.7"}, False),
+    ({"ROS_STATIC_PEERS": "127.0.0.1;ctl-laptop.lab"}, False),
+])
+def test_network_env_closes_the_bench_unless_opened_on_purpose(given, closed):
+    for inherited in ({}, {v: OURS for v in PROFILE_VARS}):             # clean, or from the Makefile
+        env = network_env({"ROS_DOMAIN_ID": "7", **inherited, **given})
+        assert env["ROS_DOMAIN_ID"] == "7"
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == given.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        assert bench_is_open(env) is not closed
+        if closed:
+            assert all(env[v] == OURS for v in PROFILE_VARS), env
+            assert Path(OURS).is_file()
+        else:
+            assert not any(v in env for v in PROFILE_VARS), env
+
+
+@pytest.mark.parametrize("given", [{}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}])
+def test_network_env_keeps_a_profiles_file_of_the_users_own(given):
+    for var in PROFILE_VARS:
+        env = network_env({**given, var: "/home/me/my_fastdds.xml"})
+        assert env[var] == "/home/me/my_fastdds.xml"
+        assert not any(env.get(v) for v in PROFILE_VARS if v != var), env
+
+
+def test_the_loopback_profile_is_a_fast_dds_profile_that_allows_loopback_only():
+    import xml.etree.ElementTree as ET
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(OURS).getroot()
+    parts = root.findall("f:profiles/f:participant", ns)
+    assert [p.get("is_default_profile") for p in parts] == ["true"]
+    rtps = parts[0].find("f:rtps", ns)
+    assert rtps.findtext("f:useBuiltinTransports", namespaces=ns) == "false"
+    used = [t.text for t in rtps.findall("f:userTransports/f:transport_id", ns)]
+    kinds = {d.findtext("f:transport_id", namespaces=ns): d for d in
+             root.findall("f:profiles/f:transport_descriptors/f:transport_descriptor", ns)}
+    assert [kinds[t].findtext("f:type", namespaces=ns) for t in used] == ["SHM", "UDPv4"], \
+        "shared memory first: it selects local readers' locators before UDP does"
+    udp = kinds[used[1]]
+    assert [i.get("name") for i in udp.findall("f:interfaces/f:allowlist/f:interface", ns)] == ["127.0.0.1"]
+    assert int(udp.findtext("f:maxInitialPeersRange", namespaces=ns)) >= 32
