@@ -6,21 +6,36 @@
 
 Arguments: params_file (default: the installed config/bench.yaml), catcher (ddcb | sdcb),
 daq (true | false). Ctrl-C stops every node (launch sends SIGINT to each).
+
+Network as with amb-bench (sim_node.bringup.network_env, README "Network"): closed to other
+machines by default - ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the installed
+config/fastdds_localhost.xml (loopback and shared memory only) as Fast DDS profile; launched with
+ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (or a peer in ROS_STATIC_PEERS) the bench is open.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
+from launch.actions import (DeclareLaunchArgument, EmitEvent, RegisterEventHandler, SetEnvironmentVariable,
+                            UnsetEnvironmentVariable)
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from sim_node.bringup import network_env
+
+
+def network_actions(profile):
+    """Set/unset the variables amb-bench would change in this environment (before any node starts)."""
+    want = network_env(os.environ, profile=profile)
+    return ([SetEnvironmentVariable(k, v) for k, v in sorted(want.items()) if os.environ.get(k) != v] +
+            [UnsetEnvironmentVariable(k) for k in sorted(set(os.environ) - set(want))])
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory("sim_node"), "config", "bench.yaml")
+    share = get_package_share_directory("sim_node")
+    default_params = os.path.join(share, "config", "bench.yaml")
     params_file = LaunchConfiguration("params_file")
     catcher = LaunchConfiguration("catcher")
     sim = Node(package="sim_node", executable="sim_node", name="sim_node", namespace="amb", output="screen",
@@ -34,6 +49,7 @@ def generate_launch_description():
         EmitEvent(event=Shutdown(reason=f"{name} exited"))])) for name, action in
         (("sim_node", sim), ("controller_node", controller))]
     return LaunchDescription([
+        *network_actions(os.path.join(share, "config", "fastdds_localhost.xml")),
         DeclareLaunchArgument("params_file", default_value=default_params,
                               description="ROS parameters file of the three nodes"),
         DeclareLaunchArgument("catcher", default_value="ddcb", description="catcher bearing: ddcb | sdcb"),

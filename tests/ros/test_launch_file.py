@@ -1,13 +1,17 @@
 """The launch file for machines with ROS 2 (no launch/launch_ros here): evaluated against stand-ins
 of the launch API, it must start the very nodes `amb-bench up` starts, in namespace amb, with the
-same parameters file."""
+same parameters file and the same network environment (closed to other machines by default:
+LOCALHOST discovery and the installed Fast DDS loopback profile; open with SUBNET)."""
 import importlib.util
+import runpy
 import sys
 import types
 from importlib.metadata import entry_points
 from pathlib import Path
 
 import pytest
+
+from sim_node.bringup import LOCALHOST_PROFILE, PROFILE_VARS
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "sim_node" / "launch" / "bench.launch.py"
@@ -30,7 +34,8 @@ def launch_api(monkeypatch, tmp_path):
         mods[name] = types.ModuleType(name)
         monkeypatch.setitem(sys.modules, name, mods[name])
     mods["launch"].LaunchDescription = _Recorded
-    for attr in ("DeclareLaunchArgument", "EmitEvent", "RegisterEventHandler"):
+    for attr in ("DeclareLaunchArgument", "EmitEvent", "RegisterEventHandler", "SetEnvironmentVariable",
+                 "UnsetEnvironmentVariable"):
         setattr(mods["launch.actions"], attr, type(attr, (_Recorded,), {}))
     mods["launch.conditions"].IfCondition = type("IfCondition", (_Recorded,), {})
     mods["launch.event_handlers"].OnProcessExit = type("OnProcessExit", (_Recorded,), {})
@@ -68,3 +73,50 @@ def test_launch_file_starts_the_bench_nodes_with_the_bench_parameters(launch_api
     # the installed file is the one amb-bench uses (setup.py installs config/*.yaml into share)
     assert default_params_file().name == "bench.yaml"
     assert (ROOT / "sim_node" / "config" / "bench.yaml").read_text() == default_params_file().read_text()
+
+
+NETWORK_VARS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS") + PROFILE_VARS
+
+
+def _env_actions(items):
+    """({name: value} set, [names] unset) by the launch description, and the index of its first Node."""
+    sets = {a.args[0]: a.args[1] for a in items if type(a).__name__ == "SetEnvironmentVariable"}
+    unsets = [a.args[0] for a in items if type(a).__name__ == "UnsetEnvironmentVariable"]
+    last_env = max((i for i, a in enumerate(items) if "EnvironmentVariable" in type(a).__name__), default=-1)
+    first_node = min(i for i, a in enumerate(items) if type(a).__name__ == "Node")
+    assert last_env < first_node, "the environment is set before any node starts"
+    return sets, unsets
+
+
+def test_launch_file_closes_the_bench_by_default(launch_api, monkeypatch):
+    for var in NETWORK_VARS:
+        monkeypatch.delenv(var, raising=False)
+    sets, unsets = _env_actions(_evaluate().args[0])
+    profile = str(launch_api / "config" / LOCALHOST_PROFILE)          # the installed copy
+    assert sets == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", **{v: profile for v in PROFILE_VARS}}
+    assert unsets == []
+
+
+def test_launch_file_keeps_an_explicit_setting_and_opens_with_subnet(launch_api, monkeypatch):
+    from sim_node.bringup import localhost_profile_file
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    for var in PROFILE_VARS:                                           # as the Makefile exports them
+        monkeypatch.setenv(var, str(localhost_profile_file()))
+    sets, unsets = _env_actions(_evaluate().args[0])
+    assert sets == {} and sorted(unsets) == sorted(PROFILE_VARS)
+    # a profiles file of the user's own is left alone, closed or open
+    for rng in ("LOCALHOST", "SUBNET"):
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", rng)
+        monkeypatch.setenv(PROFILE_VARS[0], "/home/me/my_fastdds.xml")
+        monkeypatch.delenv(PROFILE_VARS[1], raising=False)
+        assert _env_actions(_evaluate().args[0]) == ({}, [])
+
+
+def test_setup_installs_the_loopback_profile_next_to_the_parameters(monkeypatch):
+    import setuptools
+    seen = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **kw: seen.update(kw))
+    monkeypatch.chdir(ROOT / "sim_node")
+    runpy.run_path("setup.py")
+    config = dict(seen["data_files"])["share/sim_node/config"]
+    assert "config/bench.yaml" in config and f"config/{LOCALHOST_PROFILE}" in config
