@@ -250,6 +250,9 @@ class Bench:
     def start(self) -> "Bench":
         if not self.params_file.exists():
             raise SystemExit(f"amb-bench: parameters file {self.params_file} does not exist")
+        missing = sorted({self.env[v] for v in PROFILE_VARS if self.env.get(v) and not Path(self.env[v]).is_file()})
+        if missing:   # Fast DDS would print an error and fall back to its defaults: an open bench
+            raise SystemExit(f"amb-bench: Fast DDS profiles file {', '.join(missing)} does not exist")
         for name in self.nodes:
             if not _module_available(NODES.get(name, name)):
                 self.stop()

@@ -277,3 +277,12 @@ def test_the_loopback_profile_is_a_fast_dds_profile_that_allows_loopback_only():
     udp = kinds[used[1]]
     assert [i.get("name") for i in udp.findall("f:interfaces/f:allowlist/f:interface", ns)] == ["127.0.0.1"]
     assert int(udp.findtext("f:maxInitialPeersRange", namespaces=ns)) >= 32
+
+
+def test_a_missing_profiles_file_is_refused_before_any_node_starts(tmp_path):
+    """Fast DDS reads a missing or broken profiles file as 'no file' (an error line, then its
+    default transports on every interface): amb-bench refuses to start instead."""
+    bench = Bench(nodes=("sim_node",), env={PROFILE_VARS[0]: str(tmp_path / "gone.xml")}, out=False)
+    with pytest.raises(SystemExit, match="gone.xml does not exist"):
+        bench.start()
+    assert bench.procs == {}
