@@ -1,7 +1,8 @@
 """Benchmark of the plant (issue: sim_node physics). Prints what it measured; asserts nothing.
 
 1. Full model (DDCB, both catcher bearings, every ball, stick/slip), 0.5 s after the cut:
-   simulated seconds per wall second (one process, one core).
+   simulated seconds per wall second (one process, one core), for three seeds (the drop is
+   chaotic, so each takes its own number of steps) and their median.
 2. numba: cold compile time (empty cache) and warm cache load, each in a fresh process.
 3. Our stepper vs scipy.integrate.solve_ivp (RK45, LSODA) driving the same compiled right-hand
    side over the first 20 ms after the cut, same rtol and atol vector, same event handling.
@@ -24,6 +25,7 @@ import time
 import numpy as np
 
 WINDOW = 0.02
+DROP_SEEDS = (1, 2, 3)
 
 
 def _pin_one_core():
@@ -165,11 +167,19 @@ def main(argv=None):
               f"   target <= 1 s")
 
     duration = 0.1 if args.quick else 0.5
+    # The drop is chaotic: each seed (cage angles, drop phase) takes its own path and step count,
+    # so the figure is measured on several and the median is the one compared with the target.
+    rates = []
+    for seed in DROP_SEEDS:
+        _, seeded = state_at_cut(seed=seed)
+        wall, evals, steps, events = best_of(2, lambda: ours(clone(seeded), duration))
+        rates.append(duration / wall)
+        print(f"full model DDCB, seed {seed}, {duration:.1f} s after the cut: {wall:.2f} s wall -> "
+              f"{duration / wall:.2f} simulated s per wall s   "
+              f"[{evals} rhs evals, {steps} steps, {events} events, {wall / evals * 1e6:.2f} us/eval]")
+    print(f"full model DDCB, median over seeds {list(DROP_SEEDS)}: {float(np.median(rates)):.2f} simulated s "
+          f"per wall s (range {min(rates):.2f}-{max(rates):.2f})   target >= 1")
     params, cut = state_at_cut()
-    wall, evals, steps, events = best_of(2, lambda: ours(clone(cut), duration))
-    print(f"full model DDCB, {duration:.1f} s after the cut: {wall:.2f} s wall -> "
-          f"{duration / wall:.2f} simulated s per wall s  (target >= 1)   "
-          f"[{evals} rhs evals, {steps} steps, {events} events, {wall / evals * 1e6:.2f} us/eval]")
 
     results = {}
     for name in ("ours", "RK45", "LSODA"):

@@ -34,6 +34,18 @@ from . import layout as L
 from .layout import MAX_BALLS
 
 WORK_SIZE = 24
+# offsets in ``work`` of per-catcher-bearing pairs [left, right]: tangent, station z, relative
+# velocity, contact distance, inner-race accelerations without stick friction, stick rhs a0
+_W_TANG_X = 0
+_W_TANG_Y = 2
+_W_ZC = 4
+_W_REL_VEL_X = 6
+_W_REL_VEL_Y = 8
+_W_DIST = 10
+_W_RACE_AX = 12
+_W_RACE_AY = 14
+_W_RACE_ALPHA = 16
+_W_A0 = 18
 
 
 @njit(cache=True, error_model="numpy")
@@ -132,17 +144,8 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     lb = p[L.P_CB_OFFSET]
     clearance = p[L.P_RADIAL_CLEARANCE]
     n_stick = 0
-    # per-CB quantities the stick solve needs, in the caller's scratch array (no allocation)
-    tang_x = work[0:2]
-    tang_y = work[2:4]
-    zc = work[4:6]
-    rel_vel_x = work[6:8]
-    rel_vel_y = work[8:10]
-    dist = work[10:12]
-    race_ax = work[12:14]     # inner-race acceleration without stick friction
-    race_ay = work[14:16]
-    race_alpha = work[16:18]
-    a0 = work[18:20]
+    # per-CB quantities the stick solve needs live in the caller's scratch array ``work`` at the
+    # offsets _W_* (plain indexing: array views would cost reference counting in every call)
     stick_first = -1
 
     mi = p[L.P_INNER_RACE_MASS]
@@ -159,7 +162,7 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         b = L.ROTOR_SIZE + k * L.CB_SIZE
         a = k * L.AUX_CB_SIZE
         z = -lb if k == 0 else lb
-        zc[k] = z
+        work[_W_ZC + k] = z
         # journal centre and velocity at the CB plane
         xj = y[L.X] + z * y[L.TILT_Y]
         yj = y[L.Y] - z * y[L.TILT_X]
@@ -211,11 +214,11 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
             ft = -p[L.P_MU_DYNAMIC] * fn
         else:
             ft = 0.0     # free, or stick (added after the joint solve)
-        tang_x[k] = tx
-        tang_y[k] = ty
-        rel_vel_x[k] = dvx
-        rel_vel_y[k] = dvy
-        dist[k] = r if r > 0.0 else 1.0
+        work[_W_TANG_X + k] = tx
+        work[_W_TANG_Y + k] = ty
+        work[_W_REL_VEL_X + k] = dvx
+        work[_W_REL_VEL_Y + k] = dvy
+        work[_W_DIST + k] = r if r > 0.0 else 1.0
         if md == L.MODE_STICK:
             if n_stick == 0:
                 stick_first = k
@@ -258,9 +261,9 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         c_ib = n_ib * p[L.P_IB_DAMPING]
         fxi = -cfx - bix - c_ib * (vxi - vxo) - mi * p[L.P_GRAVITY_X]
         fyi = -cfy - biy - c_ib * (vyi - vyo) - mi * p[L.P_GRAVITY_Y]
-        race_ax[k] = fxi * inv_mi
-        race_ay[k] = fyi * inv_mi
-        race_alpha[k] = (rb * ft - n_ib * torque_i) * inv_jbi
+        work[_W_RACE_AX + k] = fxi * inv_mi
+        work[_W_RACE_AY + k] = fyi * inv_mi
+        work[_W_RACE_ALPHA + k] = (rb * ft - n_ib * torque_i) * inv_jbi
         dydt[b + L.CB_INNER_X] = vxi
         dydt[b + L.CB_INNER_Y] = vyi
         dydt[b + L.CB_INNER_ANGLE] = w_bi
@@ -340,48 +343,52 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         # d(slip_k)/dt = a0_k - sum_j W_kj lambda_j. The unbalance coupling through d omega/dt
         # (order e_r / R_r, 1e-3) is left out of W and in a0; the relaxation absorbs it.
         for k in range(2):
-            z = zc[k]
+            z = work[_W_ZC + k]
             ajx = def_ax + e * spin_acc * sth + z * def_ty
             ajy = def_ay - e * spin_acc * cth - z * def_tx
             # tangent rotates: v . dt/dt = -(v.t)(v.n)/r
-            vt = rel_vel_x[k] * tang_x[k] + rel_vel_y[k] * tang_y[k]
-            vn = rel_vel_x[k] * tang_y[k] - rel_vel_y[k] * tang_x[k]
-            a0[k] = ((ajx - race_ax[k]) * tang_x[k] + (ajy - race_ay[k]) * tang_y[k] - vt * vn / dist[k]
-                     + rr * spin_acc - rb * race_alpha[k])
-            a0[k] += aux[k * L.AUX_CB_SIZE + L.AUX_SLIP_VELOCITY] / p[L.P_STICK_RELAXATION_TIME]
+            txk = work[_W_TANG_X + k]
+            tyk = work[_W_TANG_Y + k]
+            vxk = work[_W_REL_VEL_X + k]
+            vyk = work[_W_REL_VEL_Y + k]
+            vt = vxk * txk + vyk * tyk
+            vn = vxk * tyk - vyk * txk
+            work[_W_A0 + k] = ((ajx - work[_W_RACE_AX + k]) * txk + (ajy - work[_W_RACE_AY + k]) * tyk
+                               - vt * vn / work[_W_DIST + k] + rr * spin_acc - rb * work[_W_RACE_ALPHA + k])
+            work[_W_A0 + k] += aux[k * L.AUX_CB_SIZE + L.AUX_SLIP_VELOCITY] / p[L.P_STICK_RELAXATION_TIME]
         w_self = 1.0 / mi + rb * rb / jbi
         if n_stick == 1:
             k = stick_first
-            wkk = 1.0 / m + zc[k] * zc[k] / jt + rr * rr / jz + w_self
-            lam = a0[k] / wkk
+            wkk = 1.0 / m + work[_W_ZC + k] * work[_W_ZC + k] / jt + rr * rr / jz + w_self
+            lam = work[_W_A0 + k] / wkk
             if k == 0:
                 lam0 = lam
             else:
                 lam1 = lam
         else:
-            tt = tang_x[0] * tang_x[1] + tang_y[0] * tang_y[1]
-            w00 = 1.0 / m + zc[0] * zc[0] / jt + rr * rr / jz + w_self
-            w11 = 1.0 / m + zc[1] * zc[1] / jt + rr * rr / jz + w_self
-            w01 = tt * (1.0 / m + zc[0] * zc[1] / jt) + rr * rr / jz
+            tt = work[_W_TANG_X + 0] * work[_W_TANG_X + 1] + work[_W_TANG_Y + 0] * work[_W_TANG_Y + 1]
+            w00 = 1.0 / m + work[_W_ZC + 0] * work[_W_ZC + 0] / jt + rr * rr / jz + w_self
+            w11 = 1.0 / m + work[_W_ZC + 1] * work[_W_ZC + 1] / jt + rr * rr / jz + w_self
+            w01 = tt * (1.0 / m + work[_W_ZC + 0] * work[_W_ZC + 1] / jt) + rr * rr / jz
             det = w00 * w11 - w01 * w01
-            lam0 = (w11 * a0[0] - w01 * a0[1]) / det
-            lam1 = (w00 * a0[1] - w01 * a0[0]) / det
+            lam0 = (w11 * work[_W_A0 + 0] - w01 * work[_W_A0 + 1]) / det
+            lam1 = (w00 * work[_W_A0 + 1] - w01 * work[_W_A0 + 0]) / det
         # apply the stick friction to rotor and races
         for k in range(2):
             lam = lam0 if k == 0 else lam1
             if lam == 0.0:
                 continue
-            z = zc[k]
-            cfx = -lam * tang_x[k]
-            cfy = -lam * tang_y[k]
+            z = work[_W_ZC + k]
+            cfx = -lam * work[_W_TANG_X + k]
+            cfy = -lam * work[_W_TANG_Y + k]
             def_ax += cfx * inv_m
             def_ay += cfy * inv_m
             def_tx += (-z * cfy) * inv_jt
             def_ty += (z * cfx) * inv_jt
             spin_acc += -rr * lam * inv_jz
-            race_ax[k] += lam * tang_x[k] * inv_mi
-            race_ay[k] += lam * tang_y[k] * inv_mi
-            race_alpha[k] += rb * lam * inv_jbi
+            work[_W_RACE_AX + k] += lam * work[_W_TANG_X + k] * inv_mi
+            work[_W_RACE_AY + k] += lam * work[_W_TANG_Y + k] * inv_mi
+            work[_W_RACE_ALPHA + k] += rb * lam * inv_jbi
             a = k * L.AUX_CB_SIZE
             aux[a + L.AUX_FRICTION_FORCE] = lam
             aux[a + L.AUX_STICK_FORCE] = lam
@@ -404,15 +411,15 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     for k in range(2):
         b = L.ROTOR_SIZE + k * L.CB_SIZE
         a = k * L.AUX_CB_SIZE
-        dydt[b + L.CB_INNER_VX] = race_ax[k]
-        dydt[b + L.CB_INNER_VY] = race_ay[k]
-        dydt[b + L.CB_INNER_SPEED] = race_alpha[k]
+        dydt[b + L.CB_INNER_VX] = work[_W_RACE_AX + k]
+        dydt[b + L.CB_INNER_VY] = work[_W_RACE_AY + k]
+        dydt[b + L.CB_INNER_SPEED] = work[_W_RACE_ALPHA + k]
         fn = aux[a + L.AUX_NORMAL_FORCE]
         ft = aux[a + L.AUX_FRICTION_FORCE]
-        nx = tang_y[k]
-        ny = -tang_x[k]
-        aux[a + L.AUX_FORCE_X] = -fn * nx - ft * tang_x[k]
-        aux[a + L.AUX_FORCE_Y] = -fn * ny - ft * tang_y[k]
+        nx = work[_W_TANG_Y + k]
+        ny = -work[_W_TANG_X + k]
+        aux[a + L.AUX_FORCE_X] = -fn * nx - ft * work[_W_TANG_X + k]
+        aux[a + L.AUX_FORCE_Y] = -fn * ny - ft * work[_W_TANG_Y + k]
         # rub power H_r = F_t * slip velocity (>= 0 in slip), eq. 22
         h_r = ft * aux[a + L.AUX_SLIP_VELOCITY]
         if h_r < 0.0:
