@@ -13,11 +13,14 @@ Lockstep (default, the PX4-SITL pattern), for every control sample k at t_k = k 
 time to ``real_time_factor`` x wall time and holds the latest command, whatever its k. With
 ``controller_placement: embedded`` the same controller code runs in this process (no loop
 topics; ``fail``/``restore`` are served here). Besides the loop it publishes the truth: batches
-of :data:`amb_plant.truth.TRUTH_COLUMNS` rows (one per sample), joint states of the rotor and
-races, contact wrenches and journal positions per catcher bearing, and events.
+of :data:`amb_plant.truth.TRUTH_COLUMNS` rows (one per sample), the loop as the plant saw it in
+batches of the same samples (``truth/loop``, :data:`LOOP_COLUMNS`: what a recorder takes instead of
+one message per sample), joint states of the rotor and races, contact wrenches and journal
+positions per catcher bearing, and events.
 """
 from __future__ import annotations
 
+import array
 import json
 import math
 import signal
@@ -31,6 +34,17 @@ ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
 
 EXIT_OK, EXIT_STARTUP, EXIT_TIMEOUT, EXIT_PLANT = 0, 2, 3, 4
 _ONES = [1.0, 1.0, 1.0, 1.0]
+
+#: ``truth/loop`` (resolved /amb/truth/loop): the control loop as the plant saw it, one row per
+#: control sample, published with the ``truth/signals`` batch of the same samples. t = k Ts (s,
+#: the t of sensor_voltage), k the sample index (integer as float), the probe volts published for
+#: sample k (V), the currents (A) and amplifier switches (1 on, 0 off) the plant held from t_k on
+#: (after command_delay_samples; the last good command when one was refused; zero after a
+#: controller timeout). Float64MultiArray, dim[0] label ``samples``, dim[1] label the columns
+#: joined by ','.
+LOOP_TOPIC = "truth/loop"
+LOOP_COLUMNS = ("t", "k", "v_x1", "v_y1", "v_x2", "v_y2", "i_x1", "i_y1", "i_x2", "i_y2",
+                "zeta_x1", "zeta_y1", "zeta_x2", "zeta_y2")
 
 
 def sim_specs(params):
@@ -86,6 +100,8 @@ class _Batch:
     def __init__(self, size, L):
         self.size = size
         self.t = np.zeros(size)
+        self.k = np.zeros(size)
+        self.v = np.zeros((size, 4))        # probe volts published for the sample
         self.y = np.zeros((size, L.N_STATE))
         self.u = np.zeros((size, L.N_INPUT))
         self.m = np.zeros((size, L.N_CB), dtype=np.int64)
@@ -93,8 +109,10 @@ class _Batch:
         self.n = 0
         self.evaluated = 0
 
-    def add(self, plant):
+    def add(self, plant, k, volts):
         i = self.n
+        self.k[i] = k
+        self.v[i] = volts
         self.t[i] = plant.t
         self.y[i] = plant.y
         self.u[i] = plant.u
@@ -169,6 +187,7 @@ class SimNode:
         # ---- publishers ----------------------------------------------------------------------
         self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
         self.truth_pub = node.create_publisher(Float64MultiArray, LS.TRUTH_SIGNALS_TOPIC, LS.TRUTH_QOS)
+        self.loop_pub = node.create_publisher(Float64MultiArray, LOOP_TOPIC, LS.TRUTH_QOS)
         self.joint_pub = node.create_publisher(JointState, LS.JOINT_STATES_TOPIC, LS.TRUTH_QOS)
         self.contact_pubs = [node.create_publisher(WrenchStamped, t, LS.TRUTH_QOS) for t in LS.CONTACT_TOPICS]
         self.journal_pubs = [node.create_publisher(PointStamped, t, LS.TRUTH_QOS) for t in LS.JOURNAL_TOPICS]
@@ -191,6 +210,11 @@ class SimNode:
         self.truth_msg.layout.dim = [
             MultiArrayDimension(label="samples", size=self.batch, stride=self.batch * len(TRUTH_COLUMNS)),
             MultiArrayDimension(label=",".join(TRUTH_COLUMNS), size=len(TRUTH_COLUMNS), stride=len(TRUTH_COLUMNS)),
+        ]
+        self.loop_msg = Float64MultiArray()
+        self.loop_msg.layout.dim = [
+            MultiArrayDimension(label="samples", size=self.batch, stride=self.batch * len(LOOP_COLUMNS)),
+            MultiArrayDimension(label=",".join(LOOP_COLUMNS), size=len(LOOP_COLUMNS), stride=len(LOOP_COLUMNS)),
         ]
         self.current_batch = _Batch(self.batch, L)
         self.pending_batches: list[_Batch] = []
@@ -294,10 +318,11 @@ class SimNode:
         return [(off + (x + z1 * ty)) * gain, (off + (y - z1 * tx)) * gain,
                 (off + (x + z2 * ty)) * gain, (off + (y - z2 * tx)) * gain]
 
-    def _record(self):
-        """Keep the plant state at this sample (with the command just applied) for the truth."""
+    def _record(self, k, volts):
+        """Keep the plant state at sample k (with the command just applied) and the probe volts
+        published for it, for the truth and loop batches."""
         b = self.current_batch
-        b.add(self.plant)
+        b.add(self.plant, k, volts)
         if b.n == b.size:
             self.pending_batches.append(b)
             self.current_batch = _Batch(self.batch, self.L)
@@ -349,6 +374,24 @@ class SimNode:
         msg.layout.dim[0].stride = n * len(self.columns)
         msg.data = rows.ravel().tolist()
         self.truth_pub.publish(msg)
+        self._publish_loop(b)
+
+    def _publish_loop(self, b):
+        """The batch's samples as the loop saw them (LOOP_COLUMNS): t = k Ts as on sensor_voltage."""
+        n = b.n
+        k = b.k[:n]
+        rows = np.empty((n, len(LOOP_COLUMNS)))
+        rows[:, 0] = k * self.ts
+        rows[:, 1] = k
+        rows[:, 2:6] = b.v[:n]
+        L = self.L
+        rows[:, 6:10] = b.u[:n, L.U_CURRENT:L.U_CURRENT + 4]
+        rows[:, 10:14] = b.u[:n, L.U_ZETA:L.U_ZETA + 4]
+        msg = self.loop_msg
+        msg.layout.dim[0].size = n
+        msg.layout.dim[0].stride = n * len(LOOP_COLUMNS)
+        msg.data = array.array("d", rows.tobytes())
+        self.loop_pub.publish(msg)
 
     def publish_state(self, b, i):
         from amb_plant.truth import truth_rows
@@ -581,7 +624,7 @@ class SimNode:
                 self._apply(got[0], got[1], t, k)
             if k % 1000 == 0:
                 self._marks.append((k, time.monotonic()))
-            where = self._record()
+            where = self._record(k, volts)
             if k % self.state_every == 0:
                 self._state_due = where
             try:
