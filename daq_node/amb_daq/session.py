@@ -10,7 +10,16 @@ Recording: messages are kept in a ring buffer covering the last ``pre_trigger`` 
 A trigger - the plant's ``power_cut`` event (``auto_trigger``) or :meth:`start_recording` -
 opens ``bags/<run>/`` and writes the buffer first, so the bag starts ``pre_trigger`` before the
 trigger; an automatic recording stops ``post_trigger`` s after it, a manual one at
-:meth:`stop_recording`. Run names: ``<UTC yyyymmdd-HHMMSS>_<catcher>[_<label>]``.
+:meth:`stop_recording`. A batch (a 2-D Float64MultiArray: truth, loop, raw frames) belongs to the
+bag if any of its rows falls inside the window, so the bag holds every sample of the window.
+Run names: ``<UTC yyyymmdd-HHMMSS>_<catcher>[_<label>]``.
+
+The control loop is recorded from ``/amb/truth/loop`` (sim_node's batches of the samples as the
+plant saw them: one message per 100 samples). The per-sample handshake topics
+``/amb/sensor_voltage`` and ``/amb/control_current`` are only subscribed to with
+``record_loop_topics``: at ~3000 lockstep samples/s they cost one executor callback each
+(~130-240 us of CPU in rclpy), more than the DAQ gets on a loaded 2-core machine, and the bags
+missed 30-40 % of them (history overflow behind the slow reader).
 """
 from __future__ import annotations
 
@@ -43,41 +52,65 @@ OUTPUT_TOPICS = {
 #: the node replaces it by what the publisher really offers when it can see it)).
 TRUTH = "truth"
 CONTROLLER = "controller"
+LOOP_SAMPLES = "loop_samples"
 PLANT = "plant"
 INPUT_TOPICS = {
     "/amb/truth/signals": (FLOAT64_MULTIARRAY, TRUTH, qos_profile(depth=100)),
+    "/amb/truth/loop": (FLOAT64_MULTIARRAY, CONTROLLER, qos_profile(depth=200)),
     "/amb/truth/joint_states": (JOINT_STATE, TRUTH, qos_profile(depth=10)),
     "/amb/truth/contact_left": ("geometry_msgs/msg/WrenchStamped", TRUTH, qos_profile(depth=10)),
     "/amb/truth/contact_right": ("geometry_msgs/msg/WrenchStamped", TRUTH, qos_profile(depth=10)),
     "/amb/truth/journal_left": ("geometry_msgs/msg/PointStamped", TRUTH, qos_profile(depth=10)),
     "/amb/truth/journal_right": ("geometry_msgs/msg/PointStamped", TRUTH, qos_profile(depth=10)),
-    "/amb/sensor_voltage": (FLOAT64_MULTIARRAY, CONTROLLER, qos_profile(depth=100)),
-    "/amb/control_current": (FLOAT64_MULTIARRAY, CONTROLLER, qos_profile(depth=100)),
+    "/amb/sensor_voltage": (FLOAT64_MULTIARRAY, LOOP_SAMPLES, qos_profile(depth=1000)),
+    "/amb/control_current": (FLOAT64_MULTIARRAY, LOOP_SAMPLES, qos_profile(depth=1000)),
     "/amb/events": ("std_msgs/msg/String", PLANT, qos_profile(durability="transient_local", depth=100)),
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", PLANT, qos_profile(depth=10)),
 }
 TRUTH_TOPIC = "/amb/truth/signals"
+LOOP_BATCH_TOPIC = "/amb/truth/loop"
 LOOP_TOPICS = ("/amb/sensor_voltage", "/amb/control_current")
 EVENTS_TOPIC = "/amb/events"
 
 
+def subscribed_inputs(record_loop_topics: bool) -> dict:
+    """The bench topics daq_node subscribes to: all but the per-sample loop topics, unless asked."""
+    return {t: v for t, v in INPUT_TOPICS.items() if record_loop_topics or v[1] != LOOP_SAMPLES}
+
+
 def message_time_ns(topic: str, msgtype: str, msg) -> int | None:
-    """Sim time (ns) a message carries: header stamp, the t inside a MultiArray, an event's t."""
+    """Sim time (ns) a message carries: header stamp, the t inside a MultiArray (a batch: its last
+    row's), an event's t."""
+    span = message_span_ns(topic, msgtype, msg)
+    return None if span is None else span[1]
+
+
+def message_span_ns(topic: str, msgtype: str, msg) -> tuple[int, int] | None:
+    """(first, last) sim time (ns) of a message: a batch's first and last row (t in column 0),
+    else its one time twice."""
     try:
         if hasattr(msg, "header"):
-            return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            t = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            return t, t
         if hasattr(msg, "clock"):
-            return int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+            t = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+            return t, t
         if msgtype == FLOAT64_MULTIARRAY:
             data = msg.data
             dims = msg.layout.dim
-            if len(dims) >= 2 and dims[0].label == "samples":      # batch: last row's t (column 0)
+            if len(dims) >= 2 and dims[0].label == "samples":      # batch: t in column 0
                 n, m = int(dims[0].size), int(dims[1].size)
-                return int(round(float(data[msg.layout.data_offset + (n - 1) * m]) * 1e9)) if n else None
+                if not n:
+                    return None
+                off = msg.layout.data_offset
+                return (int(round(float(data[off]) * 1e9)),
+                        int(round(float(data[off + (n - 1) * m]) * 1e9)))
             if len(data) >= 2:                                      # [k, t, ...]
-                return int(round(float(data[1]) * 1e9))
+                t = int(round(float(data[1]) * 1e9))
+                return t, t
         if msgtype == "std_msgs/msg/String":
-            return int(round(float(json.loads(msg.data)["t"]) * 1e9))
+            t = int(round(float(json.loads(msg.data)["t"]) * 1e9))
+            return t, t
     except (ValueError, KeyError, IndexError, TypeError, AttributeError):
         return None
     return None
@@ -141,7 +174,8 @@ class SessionOptions:
     pre_trigger: float = 0.05        # s (sim)
     post_trigger: float = 0.5        # s (sim); 0 = until stop
     record_truth: bool = True
-    record_controller: bool = True
+    record_controller: bool = True   # /amb/truth/loop
+    record_loop_topics: bool = False  # also the per-sample /amb/sensor_voltage, /amb/control_current
     record_plant: bool = True
     chunk_duration: float = 0.2      # s (sim), <= 1 s
     compression: str = "zstd"
@@ -152,6 +186,10 @@ class SessionOptions:
     # time beyond pre_trigger, and a triggered bag stays open this long past its window end
     # (writing only what falls inside the window).
     arrival_slack: float = 0.1       # s (sim)
+
+
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
 
 
 def run_name(catcher: str, label: str = "", when: _dt.datetime | None = None) -> str:
@@ -186,6 +224,7 @@ class DaqSession:
     # ------------------------------------------------------------------------- topics
     def recorded_inputs(self) -> dict:
         groups = {TRUTH: self.opt.record_truth, CONTROLLER: self.opt.record_controller,
+                  LOOP_SAMPLES: self.opt.record_controller and self.opt.record_loop_topics,
                   PLANT: self.opt.record_plant}
         return {k: v for k, v in INPUT_TOPICS.items() if groups[v[1]]}
 
@@ -202,23 +241,27 @@ class DaqSession:
         msgtype = entry[0] if entry else None
         if msg is None and msgtype is not None:
             msg = self.codec.decode(data, msgtype)
-        t_ns = message_time_ns(topic, msgtype, msg) if msg is not None else None
-        if t_ns is None:
+        span = message_span_ns(topic, msgtype, msg) if msg is not None else None
+        if span is None:
             t_ns = now_ns if now_ns is not None else (self.latest_ns or 0)
+            span = (t_ns, t_ns)
+        t_first_ns, t_ns = span
         outputs = []
         if topic == TRUTH_TOPIC:
             cols, rows = self.codec.batch(msg)
             outputs = self._instruments(rows)
         if topic in LOOP_TOPICS and msg is not None:
             self._count_gaps(topic, msg)
+        if topic == LOOP_BATCH_TOPIC and msg is not None:
+            self._count_batch_gaps(topic, msg)
         if topic in self.recorded_inputs():
-            self._record(topic, t_ns, data)
-        for ot, ons, ob in outputs:
-            self._record(ot, ons, ob)
+            self._record(topic, t_ns, data, t_first_ns)
+        for ot, ons, ob, ofirst in outputs:
+            self._record(ot, ons, ob, ofirst)
         if topic == EVENTS_TOPIC:
             self._event(msg.data, t_ns)
         self._advance(t_ns)
-        return outputs
+        return [(ot, ons, ob) for ot, ons, ob, _ in outputs]
 
     def _count_gaps(self, topic, msg):
         """Lockstep samples carry their index k: a jump in k while recording is samples that never
@@ -227,10 +270,24 @@ class DaqSession:
             k = int(msg.data[0])
         except (IndexError, TypeError, ValueError):
             return
+        self._gap(topic, k, k)
+
+    def _count_batch_gaps(self, topic, msg):
+        """The same for /amb/truth/loop: k (column 1) continues from one batch to the next."""
+        try:
+            dims = msg.layout.dim
+            n, m = int(dims[0].size), int(dims[1].size)
+            j = msg.layout.data_offset + dims[1].label.split(",").index("k")
+            first, last = int(msg.data[j]), int(msg.data[j + (n - 1) * m])
+        except (IndexError, TypeError, ValueError):
+            return
+        self._gap(topic, first, last)
+
+    def _gap(self, topic, first, last_of_message):
         last = self._last_k.get(topic)
-        if self.recorder is not None and last is not None and k > last + 1:
-            self.missing_samples[topic] = self.missing_samples.get(topic, 0) + (k - last - 1)
-        self._last_k[topic] = k
+        if self.recorder is not None and last is not None and first > last + 1:
+            self.missing_samples[topic] = self.missing_samples.get(topic, 0) + (first - last - 1)
+        self._last_k[topic] = last_of_message
 
     def _instruments(self, rows):
         out = self.front.process(rows)
@@ -238,19 +295,18 @@ class DaqSession:
         c = self.codec
         for b, fr in out.frames.items():
             if fr.shape[0]:
-                res.append((f"/daq/raw/{b}", int(round(fr[-1, 0] * 1e9)),
-                            c.multiarray(("t",) + CHANNEL_MAP[b], fr)))
+                res.append((f"/daq/raw/{b}", _ns(fr[-1, 0]), c.multiarray(("t",) + CHANNEL_MAP[b], fr), _ns(fr[0, 0])))
         d = out.displacement
         if d is not None and d.shape[0]:
-            res.append(("/daq/displacement", int(round(d[-1, 0] * 1e9)), c.multiarray(DISPLACEMENT_COLUMNS, d)))
+            res.append(("/daq/displacement", _ns(d[-1, 0]), c.multiarray(DISPLACEMENT_COLUMNS, d), _ns(d[0, 0])))
         for i, tu in enumerate(out.speed_times if out.speed_times is not None else ()):
-            res.append(("/daq/speed", int(round(tu * 1e9)), c.joint_state(tu, SPEED_NAMES, out.speeds[i])))
+            res.append(("/daq/speed", _ns(tu), c.joint_state(tu, SPEED_NAMES, out.speeds[i]), _ns(tu)))
         res_ir = self.inst.ir_thermometer.resolution
         var = (res_ir ** 2) / 12.0
         for i, tu in enumerate(out.temperature_times if out.temperature_times is not None else ()):
             for j, n in enumerate(TEMPERATURE_NAMES):
-                res.append((f"/daq/temperature/{n}", int(round(tu * 1e9)),
-                            c.temperature(tu, n, out.temperatures[i, j], var)))
+                res.append((f"/daq/temperature/{n}", _ns(tu), c.temperature(tu, n, out.temperatures[i, j], var),
+                            _ns(tu)))
         return res
 
     def _event(self, text, t_ns):
@@ -263,11 +319,14 @@ class DaqSession:
             if self.opt.auto_trigger and self.recorder is None:
                 self.start_recording(trigger="power_cut", t_trigger_ns=int(round(self.t_cut * 1e9)))
 
-    def _record(self, topic, t_ns, data):
+    def _record(self, topic, t_ns, data, t_first_ns=None):
+        """Record (or keep in the pre-trigger ring) a message whose rows span [t_first_ns, t_ns]."""
         if self.recorder is not None:
             # topics arrive in their own order: a message stamped before the trigger window that
-            # arrives after the trigger (e.g. a delayed probe sample) belongs to no bag
-            if t_ns >= self.window_start_ns and (self.stop_at_ns is None or t_ns <= self.stop_at_ns):
+            # arrives after the trigger (e.g. a delayed probe sample) belongs to no bag; a batch
+            # that reaches into the window does
+            first = t_ns if t_first_ns is None else t_first_ns
+            if t_ns >= self.window_start_ns and (self.stop_at_ns is None or first <= self.stop_at_ns):
                 self.recorder.write(topic, t_ns, data)
         elif self.opt.pre_trigger > 0:
             self.ring.append((topic, t_ns, data))

@@ -1,8 +1,10 @@
 """daq_node: the rig's DAQ on the ROS graph (thin adapter around amb_daq.session.DaqSession).
 
 Subscribes (raw CDR, so recorded bytes are exactly what was published) to the plant's truth
-batches and events, the controller's signals and the plant's other truth topics; publishes the
-instruments (sim time stamps):
+batches and events, the control loop as the plant saw it (/amb/truth/loop batches) and the
+plant's other truth topics - the per-sample /amb/sensor_voltage and /amb/control_current only
+with ``record_loop_topics`` (one callback per 100 kHz sample; the DAQ cannot keep up with them
+under lockstep load) - and publishes the instruments (sim time stamps):
 
 ==============================  =================================  ==========================
 topic                           type                               content
@@ -50,7 +52,8 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from std_srvs.srv import Trigger
 
 from amb_daq.params import SPECS, InstrumentParameterError, load_instruments
-from amb_daq.session import (INPUT_TOPICS, OUTPUT_TOPICS, DaqSession, RosbagsCodec, SessionOptions)
+from amb_daq.session import (OUTPUT_TOPICS, DaqSession, RosbagsCodec, SessionOptions,
+                             subscribed_inputs)
 
 MSG_CLASSES = {
     "std_msgs/msg/Float64MultiArray": Float64MultiArray, "std_msgs/msg/String": String,
@@ -104,7 +107,13 @@ NODE_PARAMETERS = {
     "post_trigger_s": (0.5, "double", "automatic recording length after the trigger (s, sim time; 0 = until "
                        "stop service)", (0.0, 3600.0), False),
     "record_truth": (True, "bool", "record the plant's truth topics", None, False),
-    "record_controller": (True, "bool", "record /amb/sensor_voltage and /amb/control_current", None, False),
+    "record_controller": (True, "bool", "record the control loop: /amb/truth/loop (batches of every sample as the "
+                          "plant saw it; with record_loop_topics also the per-sample topics)", None, False),
+    "record_loop_topics": (False, "bool", "subscribe to and record the per-sample handshake topics "
+                           "/amb/sensor_voltage and /amb/control_current too: one executor callback per control "
+                           "sample, which the DAQ cannot keep up with under lockstep load (the bag misses "
+                           "samples, counted as missing_samples); /amb/truth/loop holds the same samples",
+                           None, True),
     "record_plant": (True, "bool", "record /amb/events and /diagnostics", None, False),
     "arrival_slack_s": (0.1, "double", "sim time the pre-trigger ring keeps beyond pre_trigger_s and a triggered "
                         "bag stays open past its window, for topics that arrive late (s)", (0.0, 10.0), False),
@@ -138,7 +147,7 @@ class DaqNode(Node):
                                                  durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.subs = {}
-        for topic, (msgtype, _group, q) in INPUT_TOPICS.items():
+        for topic, (msgtype, _group, q) in subscribed_inputs(p["record_loop_topics"]).items():
             self.subs[topic] = self.create_subscription(
                 MSG_CLASSES[msgtype], topic, self._make_callback(topic), _qos_from_dict(q), raw=True)
         self.create_service(Trigger, "/daq/start_recording", self._srv_start)
@@ -223,7 +232,8 @@ class DaqNode(Node):
         return SessionOptions(bag_root=p["bag_dir"], catcher=p["catcher"], run_label=p["run_label"],
                               auto_trigger=p["auto_trigger"], pre_trigger=p["pre_trigger_s"],
                               post_trigger=p["post_trigger_s"], record_truth=p["record_truth"],
-                              record_controller=p["record_controller"], record_plant=p["record_plant"],
+                              record_controller=p["record_controller"],
+                              record_loop_topics=p["record_loop_topics"], record_plant=p["record_plant"],
                               chunk_duration=p["chunk_duration_s"], compression=p["compression"],
                               queue_size=p["queue_size"], arrival_slack=p["arrival_slack_s"])
 
@@ -270,7 +280,7 @@ class DaqNode(Node):
 
     def _housekeeping(self):
         # what the publishers really offer, for the bags' offered_qos_profiles
-        for topic in INPUT_TOPICS:
+        for topic in self.subs:
             infos = self.get_publishers_info_by_topic(topic)
             if infos:
                 self.session.offered_qos[topic] = [_qos_to_dict(i.qos_profile) for i in infos]

@@ -1,8 +1,10 @@
 """A stand-in for sim_node/controller_node in daq tests: publishes the bench's topic contract
-(/clock, /amb/truth/signals batches, /amb/events, /amb/sensor_voltage, /amb/control_current,
-/amb/truth/joint_states) from a real amb_plant drop, so daq_node can be tested before (and
-independently of) the real nodes. Truth rows come from run_drop (100 kHz output grid); each
-batch covers ``batch`` s of sim time.
+(/clock, /amb/truth/signals and /amb/truth/loop batches, /amb/events, /amb/sensor_voltage,
+/amb/control_current, /amb/truth/joint_states) from a real amb_plant drop, so daq_node can be
+tested before (and independently of) the real nodes. Truth rows come from run_drop (100 kHz
+output grid); each batch covers ``batch`` s of sim time. The loop batches have one row per truth
+row (k = t / 10 us, the probe volts, constant currents and switches); the per-sample topics run
+at a reduced rate (``controller_every``).
 """
 from __future__ import annotations
 
@@ -20,6 +22,10 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from amb_plant.truth import COLUMN, TRUTH_COLUMNS
 
+LOOP_COLUMNS = ("t", "k", "v_x1", "v_y1", "v_x2", "v_y2", "i_x1", "i_y1", "i_x2", "i_y2",
+                "zeta_x1", "zeta_y1", "zeta_x2", "zeta_y2")
+CURRENTS = (0.1, 0.2, 0.3, 0.4)
+
 
 def stamp(t: float) -> Time:
     ns = int(round(t * 1e9))
@@ -32,13 +38,14 @@ class BenchPublisher(Node):
         rel = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         self.truth_pub = self.create_publisher(Float64MultiArray, "/amb/truth/signals", rel)
+        self.loop_pub = self.create_publisher(Float64MultiArray, "/amb/truth/loop", rel)
         self.sv_pub = self.create_publisher(Float64MultiArray, "/amb/sensor_voltage", rel)
         self.cc_pub = self.create_publisher(Float64MultiArray, "/amb/control_current", rel)
         self.js_pub = self.create_publisher(JointState, "/amb/truth/joint_states", rel)
         self.ev_pub = self.create_publisher(String, "/amb/events", QoSProfile(
             depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.published = {"/amb/truth/signals": [], "/amb/events": [], "/amb/sensor_voltage": [],
-                          "/amb/control_current": [], "/amb/truth/joint_states": []}
+        self.published = {"/amb/truth/signals": [], "/amb/truth/loop": [], "/amb/events": [],
+                          "/amb/sensor_voltage": [], "/amb/control_current": [], "/amb/truth/joint_states": []}
 
     def wait_for_subscriber(self, topic="/amb/truth/signals", timeout=20.0):
         pub = {"/amb/truth/signals": self.truth_pub}[topic]
@@ -96,6 +103,19 @@ class BenchPublisher(Node):
             m.data = rows.reshape(-1).tolist()
             self.truth_pub.publish(m)
             self.published["/amb/truth/signals"].append(rows.copy())
+            loop = np.empty((rows.shape[0], len(LOOP_COLUMNS)))
+            loop[:, 0] = rows[:, 0]
+            loop[:, 1] = np.rint(rows[:, 0] * 1e5)
+            loop[:, 2:6] = rows[:, 1:5]
+            loop[:, 6:10] = CURRENTS
+            loop[:, 10:14] = 1.0
+            m = Float64MultiArray()
+            m.layout.dim = [MultiArrayDimension(label="samples", size=loop.shape[0], stride=loop.size),
+                            MultiArrayDimension(label=",".join(LOOP_COLUMNS), size=loop.shape[1],
+                                                stride=loop.shape[1])]
+            m.data = loop.reshape(-1).tolist()
+            self.loop_pub.publish(m)
+            self.published["/amb/truth/loop"].append(loop)
             js = JointState(name=["rotor", "left_inner_race"],
                             velocity=[float(rows[-1, COLUMN["rotor_speed"]]),
                                       float(rows[-1, COLUMN["left_inner_race_speed"]])])

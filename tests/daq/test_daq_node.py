@@ -128,10 +128,12 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
               for t in meta["topics_with_message_count"]}
     assert {k: v for k, v in listed.items() if v[1]} == {k: (types[k], len(v)) for k, v in msgs.items()}
     assert meta["message_count"] == sum(len(v) for v in msgs.values())
-    for topic in ("/amb/truth/signals", "/amb/sensor_voltage", "/amb/control_current", "/amb/events",
+    for topic in ("/amb/truth/signals", "/amb/truth/loop", "/amb/events",
                   "/daq/raw/mod1", "/daq/raw/mod2", "/daq/raw/mod3", "/daq/displacement", "/daq/speed",
                   "/daq/temperature/left_inner_race", "/amb/truth/joint_states"):
         assert topic in msgs, topic
+    # the per-sample loop topics are not even subscribed to by default (/amb/truth/loop has them)
+    assert "/amb/sensor_voltage" not in listed and "/amb/control_current" not in listed
     # times: sim time, monotonic per topic, inside the trigger window
     t_cut_ns = int(round(r.t_cut * 1e9))
     for topic, items in msgs.items():
@@ -139,19 +141,23 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
         assert np.all(np.diff(ts) >= 0), topic
         assert ts[0] >= t_cut_ns - int(pre * 1e9) - 2_000_000, topic
         assert ts[-1] <= t_cut_ns + int((post + 0.003) * 1e9), topic
-    # values: the truth batches are the published rows
-    published = {round(float(rows[0, 0]), 9): rows for rows in harness.pub.published["/amb/truth/signals"]}
-    truth = msgs["/amb/truth/signals"]
-    window = [rows for rows in harness.pub.published["/amb/truth/signals"]
-              if r.t_cut - pre - 1e-12 <= rows[-1, 0] <= r.t_cut + post + 1e-12]
-    assert len(truth) == len(window) >= int((pre + post) / 1e-3) - 1
-    for t, m in truth:
-        rows = np.asarray(m.data).reshape(int(m.layout.dim[0].size), -1)
-        np.testing.assert_array_equal(rows, published[round(float(rows[0, 0]), 9)])
-        assert t == int(round(rows[-1, 0] * 1e9))
-    sv = {round(v[1], 9): v for v in harness.pub.published["/amb/sensor_voltage"]}
-    for _, m in msgs["/amb/sensor_voltage"]:
-        assert list(m.data) == sv[round(m.data[1], 9)]
+    # values: the truth and loop batches are the published rows, every batch that reaches into
+    # the window [t_cut - pre, t_cut + post], so every sample of the window is in the bag
+    for topic in ("/amb/truth/signals", "/amb/truth/loop"):
+        sent = harness.pub.published[topic]
+        published = {round(float(rows[0, 0]), 9): rows for rows in sent}
+        window = [rows for rows in sent if rows[-1, 0] >= r.t_cut - pre - 1e-12 and rows[0, 0] <= r.t_cut + post + 1e-12]
+        got = msgs[topic]
+        assert len(got) == len(window) >= int((pre + post) / 1e-3), topic
+        for (t, m), want in zip(got, window):
+            rows = np.asarray(m.data).reshape(int(m.layout.dim[0].size), -1)
+            np.testing.assert_array_equal(rows, want)
+            np.testing.assert_array_equal(rows, published[round(float(rows[0, 0]), 9)])
+            assert t == int(round(rows[-1, 0] * 1e9))
+        rows = np.vstack([np.asarray(m.data).reshape(int(m.layout.dim[0].size), -1) for _, m in got])
+        assert rows[0, 0] <= r.t_cut - pre + 1e-9 and rows[-1, 0] >= r.t_cut + post - 1e-9, topic
+    loop = np.vstack([np.asarray(m.data).reshape(int(m.layout.dim[0].size), -1) for _, m in msgs["/amb/truth/loop"]])
+    assert np.array_equal(loop[:, 1], np.arange(loop[0, 1], loop[0, 1] + loop.shape[0])), "every k once, in order"
     kinds = [json.loads(m.data)["kind"] for _, m in msgs["/amb/events"]]
     assert "power_cut" in kinds
     # the DAQ's outputs in the bag are what the node published
@@ -168,6 +174,28 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
     assert np.max(np.abs(disp[:, 1] - x1_true)) <= (20 / 65536) / 20e3
     assert meta["custom_data"]["trigger"] == "power_cut"
     assert float(meta["custom_data"]["t_cut"]) == pytest.approx(r.t_cut)
+
+
+def test_the_per_sample_loop_topics_are_recorded_when_asked(ddcb_drop, tmp_path, ros_domain, harness):
+    r = ddcb_drop
+    proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", "auto_trigger:=false", "record_loop_topics:=true",
+                          log=tmp_path / "node.log")
+    try:
+        harness.ready()
+        assert harness.call(harness.start_cli).success
+        harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.02, pace=0.003)
+        time.sleep(1.0)
+        res = harness.call(harness.stop_cli)
+        assert res.success and "lockstep samples never reached" not in res.message, res.message
+    finally:
+        assert _stop(proc) == 0
+    (bag,) = _bags(tmp_path)
+    msgs, types, meta = _read_bag(bag)
+    for topic in ("/amb/sensor_voltage", "/amb/control_current"):
+        sent = harness.pub.published[topic]
+        assert [list(m.data) for _, m in msgs[topic]] == sent, topic
+        assert [t for t, _ in msgs[topic]] == [int(round(v[1] * 1e9)) for v in sent]
+    assert len(msgs["/amb/truth/loop"]) == len(harness.pub.published["/amb/truth/loop"])
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
