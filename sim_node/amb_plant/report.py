@@ -2,7 +2,8 @@
 
 The drop is chaotic, so every figure is an ensemble median with its range over seeds (initial
 cage angles and drop phase). The sensitivity table re-runs the ensembles with each named
-assumption of MODEL.md section 9 switched to its alternative reading.
+assumption of MODEL.md section 9 switched to its alternative reading, and with the stated inputs
+that the orbit angular range hinges on (unbalance, friction) varied.
 """
 from __future__ import annotations
 
@@ -49,6 +50,16 @@ SENSITIVITY = (
     ("Palmgren load = ball-load resultant", {"catcher_bearing.palmgren_load": "ball_load"}),
     ("bias current I0 = 0.8 A", {"amb.bias_current_A": 0.8}),
     ("bias current I0 = 1.2 A", {"amb.bias_current_A": 1.2}),
+)
+
+#: Stated inputs of the paper (not assumptions) that the orbit angular range hinges on, varied to
+#: show why that figure differs from the paper: with e_r = 8 um the unbalance force m_r e_r w^2
+#: (27 N at 200 Hz) exceeds the rotor's weight (21 N), so the range is a threshold figure.
+INPUT_PROBES = (
+    ("[paper input] unbalance e_r = 4 um (half)", {"rotor.unbalance_eccentricity_mm": 0.004}),
+    ("[paper input] unbalance e_r = 6 um", {"rotor.unbalance_eccentricity_mm": 0.006}),
+    ("[paper input] friction mu_d / mu_s = 0.2 / 0.3 (doubled)", {"contact.mu_dynamic": 0.2,
+                                                                 "contact.mu_static": 0.3}),
 )
 
 
@@ -102,7 +113,7 @@ def write_report(path, params_file, overrides, seeds, after_drop, rtol=None, met
                              label=f"baseline {cb}") for cb in ("ddcb", "sdcb")}
     variants = []
     if sensitivity:
-        for label, extra in SENSITIVITY:
+        for label, extra in SENSITIVITY + INPUT_PROBES:
             merged = dict(overrides or {})
             merged.update(extra)
             variants.append((label, extra, {cb: run_ensemble(params_file, merged, cb, seeds, after_drop, rtol,
@@ -135,7 +146,8 @@ def write_report(path, params_file, overrides, seeds, after_drop, rtol=None, met
         lines += [
             "## Sensitivity to the named assumptions (MODEL.md section 9)",
             "",
-            "Medians; each cell DDCB / SDCB (ratio). Units: N, um, deg, s, -, J.",
+            "Medians; each cell DDCB / SDCB (ratio). Units: N, um, deg, s, -, J. Rows marked [paper input] "
+            "vary a value the paper states (not an assumption) to show what the orbit angular range hinges on.",
             "",
             "| assumption | " + " | ".join(short) + " |",
             "|---|" + "---|" * len(short),
