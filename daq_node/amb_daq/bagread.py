@@ -1,8 +1,9 @@
 """Read a bench bag back with a standard reader (rosbags AnyReader, Jazzy typestore).
 
 :func:`load_run` returns the experiment as arrays: the truth batches concatenated (columns by
-the names in each batch's dim[1] label), the DAQ's speeds, temperatures, displacements and raw
-frames, the events, and the bag's custom data (catcher, run, trigger time). Nothing here decodes
+the names in each batch's dim[1] label), the control loop's batches (/amb/truth/loop: t, k,
+probe volts, currents and switches the plant held) likewise, the DAQ's speeds, temperatures,
+displacements and raw frames, the events, and the bag's custom data (catcher, run, trigger time). Nothing here decodes
 CDR itself: every message goes through ``AnyReader.deserialize``.
 """
 from __future__ import annotations
@@ -17,6 +18,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 TRUTH_TOPIC = "/amb/truth/signals"
+LOOP_TOPIC = "/amb/truth/loop"
 SPEED_TOPIC = "/daq/speed"
 DISPLACEMENT_TOPIC = "/daq/displacement"
 EVENTS_TOPIC = "/amb/events"
@@ -44,6 +46,8 @@ class RunData:
     custom: dict
     truth_columns: list = field(default_factory=list)
     truth: np.ndarray | None = None                 # rows x columns
+    loop_columns: list = field(default_factory=list)
+    loop: np.ndarray | None = None                  # rows x columns, one per control sample
     speed_names: list = field(default_factory=list)
     speed_t: np.ndarray | None = None
     speed: np.ndarray | None = None                 # rows x names (rad/s)
@@ -58,6 +62,10 @@ class RunData:
 
     def col(self, name) -> np.ndarray:
         return self.truth[:, self.truth_columns.index(name)]
+
+    def loop_col(self, name) -> np.ndarray:
+        """A column of the loop rows (``t``, ``k``, ``v_x1``.., ``i_x1``.., ``zeta_x1``..)."""
+        return self.loop[:, self.loop_columns.index(name)]
 
     @property
     def columns(self) -> dict:
@@ -89,14 +97,14 @@ def read_custom_data(bag_dir) -> dict:
 def load_run(bag_dir, topics=None, keep_raw=True) -> RunData:
     bag_dir = Path(bag_dir)
     ts = get_typestore(Stores.ROS2_JAZZY)
-    truth_parts, speed_t, speed_v, disp_parts = [], [], [], []
+    truth_parts, loop_parts, speed_t, speed_v, disp_parts = [], [], [], [], []
     temps: dict = {}
     raw: dict = {}
     events = []
     counts: dict = {}
     logs: dict = {}
     types: dict = {}
-    truth_cols = disp_cols = None
+    truth_cols = disp_cols = loop_cols = None
     names = []
     with AnyReader([bag_dir], default_typestore=ts) as reader:
         custom = read_custom_data(bag_dir)
@@ -111,6 +119,10 @@ def load_run(bag_dir, topics=None, keep_raw=True) -> RunData:
                 msg = reader.deserialize(data, conn.msgtype)
                 truth_cols, rows = batch_rows(msg)
                 truth_parts.append(rows)
+            elif topic == LOOP_TOPIC:
+                msg = reader.deserialize(data, conn.msgtype)
+                loop_cols, rows = batch_rows(msg)
+                loop_parts.append(rows)
             elif topic == SPEED_TOPIC:
                 msg = reader.deserialize(data, conn.msgtype)
                 names = list(msg.name)
@@ -138,6 +150,9 @@ def load_run(bag_dir, topics=None, keep_raw=True) -> RunData:
     if truth_parts:
         run.truth_columns = truth_cols
         run.truth = np.vstack(truth_parts)
+    if loop_parts:
+        run.loop_columns = loop_cols
+        run.loop = np.vstack(loop_parts)
     run.speed_names = names
     run.speed_t = np.asarray(speed_t)
     run.speed = np.vstack(speed_v) if speed_v else np.zeros((0, len(names)))

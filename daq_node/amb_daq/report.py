@@ -90,7 +90,21 @@ def run_metrics(run) -> dict:
     if ext is not None and not math.isnan(t_cut):
         daq["peak_journal_radius_m"] = M.peak_journal_radius(ext[0], ext[1], ext[2], t_cut)
     out["daq"] = daq
+    out["loop"] = loop_record(run)
     return out
+
+
+def loop_record(run) -> dict:
+    """What the bag holds of the control loop (/amb/truth/loop): samples, k range, whether every k
+    in between is there once, and when the amplifier switches the plant held went off."""
+    if run.loop is None or not run.loop.shape[0]:
+        return {"samples": 0}
+    k = run.loop_col("k")
+    zeta = run.loop[:, [run.loop_columns.index(f"zeta_{a}") for a in ("x1", "y1", "x2", "y2")]]
+    off = np.flatnonzero(np.any(zeta == 0.0, axis=1))
+    return {"samples": int(k.size), "k_first": int(k[0]), "k_last": int(k[-1]),
+            "complete": bool(np.array_equal(k, np.arange(k[0], k[0] + k.size))),
+            "power_off_from_s": float(run.loop_col("t")[off[0]]) if off.size else None}
 
 
 # -------------------------------------------------------------------------------- figures
@@ -249,8 +263,11 @@ def _fmt(key, v):
 def summary_markdown(results, pair) -> str:
     lines = ["# Rotor-drop report", ""]
     for r in results:
+        loop = r.get("loop") or {}
+        held = (f"; control loop: {loop['samples']} samples k {loop['k_first']}..{loop['k_last']}"
+                f"{'' if loop['complete'] else ' (GAPS)'}") if loop.get("samples") else ""
         lines.append(f"- **{r['name']}** ({r['catcher'].upper()}), bag `{r['bag']}`, power cut at "
-                     f"t = {r['t_cut_s']:.4f} s (sim time)")
+                     f"t = {r['t_cut_s']:.4f} s (sim time){held}")
     lines += ["", "Metrics of the left catcher bearing, times after the power cut. *sim*: the plant's "
               "truth topic; *daq*: the emulated instruments (stripe sensors, IR thermometer, probes).", ""]
     if pair:
