@@ -3,8 +3,9 @@
 One module-scoped run, judged by several tests: one cut and one bag per cycle; the resident memory
 of each node does not grow from cycle to cycle beyond noise; every bag reads back with the counts of
 its metadata and holds every message the plant published in its window (checked against an
-independent subscriber); the lockstep sequence has no missing sample at the plant; the bags' loop samples and events are
-checked separately (a known DAQ defect, marked xfail).
+independent subscriber); the lockstep sequence has no missing sample at the plant; every bag holds
+every lockstep sample of its window (/amb/truth/loop, equal to what the plant published) and every
+event.
 """
 from __future__ import annotations
 
@@ -17,8 +18,8 @@ import numpy as np
 import pytest
 
 from amb_plant.truth import TRUTH_COLUMNS
-from _faults import (Domain, Observer, RecordingWatch, deserialize, loop_index, metadata_counts,
-                     read_bag_raw, rss_mib, start)
+from _faults import (Domain, Observer, RecordingWatch, deserialize, metadata_counts, read_bag_raw, rss_mib,
+                     start)
 
 CYCLES = 10
 PRE, POST = 0.005, 0.03             # s of sim time around each cut in each bag
@@ -38,6 +39,7 @@ def soak(tmp_path_factory):
     domain = Domain()
     obs = Observer(domain)
     rec = RecordingWatch(obs)
+    loop = _LoopBatches(obs)
     # the plant and the DAQ first: the loop starts when the controller answers, so starting it
     # once every subscriber has matched the truth topic means nobody misses the first samples
     b = start(domain, {"daq_node.bag_dir": str(bags), "daq_node.pre_trigger_s": PRE,
@@ -47,7 +49,8 @@ def soak(tmp_path_factory):
     codes = {}
     try:
         obs.wait_for(lambda: obs.node.count_subscribers("/amb/truth/signals") >= 2
-                     and obs.node.count_publishers("/amb/truth/signals") >= 1, 120, "truth topic matched")
+                     and obs.node.count_publishers("/amb/truth/signals") >= 1
+                     and obs.node.count_subscribers("/amb/truth/loop") >= 2, 120, "truth topics matched")
         time.sleep(1.0)
         ctrl = start(domain, nodes=("controller_node",))
         procs = {**b.procs, **ctrl.procs}
@@ -66,6 +69,7 @@ def soak(tmp_path_factory):
         obs.wait_sim_time(obs.sim_time() + 0.002)
         with obs.lock:
             batches = list(obs.batches)
+            loop_batches = list(loop.batches)
             events = list(obs.events)
             joints = list(obs.joints)
             states = list(rec.states)
@@ -75,8 +79,30 @@ def soak(tmp_path_factory):
                 codes.update(x.stop())
         obs.close()
         domain.release()
-    return dict(cycles=cycles, rss=rss, batches=batches, events=events, joints=joints, states=states,
-                codes=codes)
+    return dict(cycles=cycles, rss=rss, batches=batches, loop=loop_batches, events=events, joints=joints,
+                states=states, codes=codes)
+
+
+class _LoopBatches:
+    """/amb/truth/loop batches as rows, on the observer's node (one message per 100 samples)."""
+
+    def __init__(self, obs):
+        from std_msgs.msg import Float64MultiArray
+        from sim_node import lockstep as LS
+        self.obs = obs
+        self.batches: list[np.ndarray] = []
+        obs.node.create_subscription(Float64MultiArray, "/amb/truth/loop", self._on, LS.TRUTH_QOS)
+
+    def _on(self, msg):
+        d = msg.layout.dim
+        rows = np.array(msg.data).reshape(int(d[0].size), int(d[1].size))
+        with self.obs.lock:
+            self.batches.append(rows)
+
+
+def _rows(raw) -> np.ndarray:
+    m = deserialize(raw, "std_msgs/msg/Float64MultiArray")
+    return np.asarray(m.data).reshape(int(m.layout.dim[0].size), int(m.layout.dim[1].size))
 
 
 def test_one_cut_one_restore_one_bag_per_cycle_and_a_clean_stop(soak):
@@ -129,19 +155,22 @@ def test_the_lockstep_sequence_has_no_missing_sample(soak):
     k = np.rint(t / ts).astype(np.int64)
     assert k[0] == 0 and np.array_equal(k, np.arange(k.size)), "every sample from 0 on, once, in order"
     assert np.allclose(t, k * ts, rtol=0, atol=1e-12)
+    loop = np.concatenate(soak["loop"])
+    assert np.array_equal(loop[:, 1], np.arange(loop.shape[0])), "the loop batches: every sample, once, in order"
+    n = min(loop.shape[0], k.size)
+    np.testing.assert_allclose(loop[:n, 0], t[:n], rtol=0, atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="daq_node misses /amb/sensor_voltage and /amb/control_current "
-                   "samples (100 kHz sim, ~3 kHz wall, one Python executor callback each): bags miss 5-15 % of "
-                   "the lockstep samples (since counted: missing_samples in /daq/recording, /diagnostics WARN "
-                   "and the stop message); late topics are covered by arrival_slack_s")
 def test_every_bag_holds_every_lockstep_sample_and_event_of_its_window(soak):
     problems = []
     events = soak["events"]
+    published = {int(rows[0, 1]): rows for rows in soak["loop"]}
+    sent = np.concatenate(soak["loop"])
     for i, cyc in enumerate(soak["cycles"]):
         msgs, _meta = read_bag_raw(cyc["bag"])
-        lo, hi = (cyc["t_cut"] - PRE) * 1e9, max(t for v in msgs.values() for t, _ in v)
-        want = [e["kind"] for e in events if lo <= e["t"] * 1e9 <= hi]
+        # the bag's window; batches that reach into it are kept whole (their rows may overhang it)
+        lo, hi = (cyc["t_cut"] - PRE) * 1e9, (cyc["t_cut"] + POST) * 1e9
+        want = [e["kind"] for e in events if lo <= round(e["t"] * 1e9) <= hi]
         have = [json.loads(deserialize(r, "std_msgs/msg/String").data)["kind"] for _, r in msgs["/amb/events"]]
         if have != want:
             problems.append(f"cycle {i} /amb/events: {len(have)} in the bag, {len(want)} published in its window")
@@ -149,15 +178,27 @@ def test_every_bag_holds_every_lockstep_sample_and_event_of_its_window(soak):
         if stamps[0] > (cyc["t_cut"] - PRE) * 1e9 + 1.0e6 or stamps[-1] < (cyc["t_cut"] + POST) * 1e9 - 1.0e6:
             problems.append(f"cycle {i} /amb/truth/signals: {stamps[0] * 1e-9:.5f}..{stamps[-1] * 1e-9:.5f} s does "
                             f"not cover the window {cyc['t_cut'] - PRE:.5f}..{cyc['t_cut'] + POST:.5f} s")
+        # the loop: every sample of [t_cut - PRE, t_cut + POST], once, as the plant published it
         first = math.ceil(round((cyc["t_cut"] - PRE) * RATE, 6))
-        for topic in ("/amb/sensor_voltage", "/amb/control_current"):
-            k = np.array([loop_index(raw) for _, raw in msgs.get(topic, [])])
-            if k.size == 0:
-                problems.append(f"cycle {i} {topic}: no samples")
-                continue
-            want = np.arange(first, k[-1] + 1)
-            missing = np.setdiff1d(want, k)
-            if missing.size or k[0] != first:
-                problems.append(f"cycle {i} {topic}: {missing.size} of {want.size} samples missing "
-                                f"(k {k[0]}..{k[-1]}, window from {first})")
+        last = math.floor(round((cyc["t_cut"] + POST) * RATE, 6))
+        parts = [_rows(raw) for _, raw in msgs.get("/amb/truth/loop", [])]
+        if not parts:
+            problems.append(f"cycle {i} /amb/truth/loop: no samples")
+            continue
+        for rows in parts:
+            if not np.array_equal(rows, published.get(int(rows[0, 1]))):
+                problems.append(f"cycle {i} /amb/truth/loop: batch from k={int(rows[0, 1])} differs from the "
+                                f"published one")
+        rows = np.concatenate(parts)
+        k = rows[:, 1].astype(np.int64)
+        inside = k[(k >= first) & (k <= last)]
+        sent_inside = sent[(sent[:, 1] >= first) & (sent[:, 1] <= last), 1].astype(np.int64)
+        if not np.array_equal(k, np.arange(k[0], k[0] + k.size)):
+            problems.append(f"cycle {i} /amb/truth/loop: k not contiguous ({k.size} rows, k {k[0]}..{k[-1]})")
+        if not np.array_equal(inside, np.arange(first, last + 1)) or inside.size != sent_inside.size:
+            problems.append(f"cycle {i} /amb/truth/loop: {inside.size} of the window's {last - first + 1} samples "
+                            f"(published {sent_inside.size}; k {k[0]}..{k[-1]}, window {first}..{last})")
+        closed = [st for st in soak["states"] if st.get("bag") == cyc["bag"] and st.get("state") == "closed"]
+        if not closed or closed[-1].get("missing_samples") or closed[-1].get("lost"):
+            problems.append(f"cycle {i}: recorder status {closed[-1] if closed else None}")
     assert not problems, "\n".join(problems)
