@@ -16,7 +16,9 @@ CB_NAMES = ("left", "right")
 
 _ROTOR_COLUMNS = [
     "t",                    # s (sim time)
-    "probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage",  # V, ideal probes
+    # V: ideal probes from truth_rows; sim_node's truth/signals carry the probe model's output
+    # (noise, bandwidth) that the controller saw, when the `probe:` section makes them non-ideal
+    "probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage",
     "rotor_angle", "rotor_speed",                                                 # rad, rad/s
     "amb_force_x1", "amb_force_y1", "amb_force_x2", "amb_force_y2",               # N
 ]

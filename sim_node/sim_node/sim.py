@@ -369,6 +369,11 @@ class SimNode:
         from amb_plant.truth import truth_rows
         n = b.n
         rows = truth_rows(self.params, b.t[:n], b.y[:n], b.aux[:n], b.m[:n])
+        if not self._ideal_probes:
+            # the volts the controller saw (probe noise and bandwidth of the `probe:` section), which
+            # the DAQ samples too - one probe signal on the rig - instead of truth_rows' ideal ones
+            for j, axis in enumerate(("x1", "y1", "x2", "y2")):
+                rows[:, self.COLUMN[f"probe_{axis}_voltage"]] = b.v[:n, j]
         msg = self.truth_msg
         msg.layout.dim[0].size = n
         msg.layout.dim[0].stride = n * len(self.columns)

@@ -38,6 +38,7 @@ def test_colcon_build_then_test(tmp_path):
         assert (install / pkg / "lib" / pkg / exe).exists(), f"ros2 run {pkg} {exe} finds it"
     share = install / "sim_node" / "share" / "sim_node"
     assert (share / "config" / "bench.yaml").exists() and (share / "launch" / "bench.launch.py").exists()
+    assert (share / "config" / "fastdds_localhost.xml").exists(), "the loopback-only transport profile is installed"
     assert (install / "controller_node" / "share" / "ament_index" / "resource_index" / "packages" /
             "controller_node").exists()
     test = subprocess.run([colcon, *log, "test", *bases], cwd=WS, capture_output=True, text=True, env=env,
