@@ -26,8 +26,9 @@ PRE, POST = 0.005, 0.03             # s of sim time around each cut in each bag
 NODES = ("sim_node", "controller_node", "daq_node")
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
 # memory, judged on cycles 2-10: a leak of the order of one bag's messages (~1-2 MiB per cycle)
-# must show. Observed here: sim_node +0.1, controller_node +0.2, daq_node +0.35..0.55 MiB/cycle
-# (monotonic; ten cycles cannot tell a slow leak from allocator growth)
+# must show. Observed here: sim_node +0.1, controller_node +0.2, daq_node +0.24 MiB/cycle; the
+# daq_node's is glibc heap retention (its live Python and malloc bytes grow ~5 KiB/cycle over 20
+# cycles; docs/FAULTS.md, soak)
 SLOPE_MIB_PER_CYCLE = 1.0
 RATE = 1e5                          # Hz, the bench's control sample rate (config/bench.yaml via paper.yaml)
 SPREAD_MIB = 8.0
