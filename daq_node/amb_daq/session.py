@@ -19,7 +19,7 @@ plant saw them: one message per 100 samples). The per-sample handshake topics
 ``/amb/sensor_voltage`` and ``/amb/control_current`` are only subscribed to with
 ``record_loop_topics``: at ~3000 lockstep samples/s they cost one executor callback each
 (~130-240 us of CPU in rclpy), more than the DAQ gets on a loaded 2-core machine, and the bags
-missed 30-40 % of them (history overflow behind the slow reader).
+missed 5-43 % of them (history overflow behind the slow reader).
 """
 from __future__ import annotations
 
