@@ -22,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from _faults import STARTUP_S, Bench, Domain, deserialize, read_bag_raw, run_cli
@@ -116,7 +117,11 @@ def test_controller_in_one_namespace_plant_and_daq_in_the_other(netns_pair, doma
         msgs, meta = read_bag_raw(bag)
         kinds = [json.loads(deserialize(r, "std_msgs/msg/String").data)["kind"] for _, r in msgs["/amb/events"]]
         assert "power_cut" in kinds and "contact" in kinds, kinds
-        assert len(msgs["/amb/control_current"]) > 100, "commands from the other namespace were recorded"
+        # the currents the plant held (/amb/truth/loop, columns i_x1..i_y2) came from the controller
+        # across the veth: recorded, and the PID acted on them
+        loop = [deserialize(r, "std_msgs/msg/Float64MultiArray") for _, r in msgs["/amb/truth/loop"]]
+        rows = np.concatenate([np.asarray(m.data).reshape(-1, m.layout.dim[1].size) for m in loop])
+        assert rows.shape[0] > 100 and np.ptp(rows[:, 6:10]) > 0.0, "commands from the other namespace were recorded"
         sent = _tx_bytes(a, va) - tx0
         assert sent > 1_000_000, f"the controller's side sent only {sent} B over the veth"
         assert rig.check() is None and ctl.check() is None
