@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pings", type=int, default=5000)
     ap.add_argument("--levitate", type=float, default=0.08, help="sim s levitated before the scripted fail")
     ap.add_argument("--drop", type=float, default=0.03, help="sim s of drop after the fail request")
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "229")))
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "197")))
     ap.add_argument("--no-pin", action="store_true", help="do not pin the two loop processes to separate CPUs")
     ap.add_argument("--spin-us", type=float, default=300.0, help="busy-poll before blocking (pinned runs only)")
     args = ap.parse_args(argv)
