@@ -32,6 +32,15 @@ def stamp(t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def _batch(rows: np.ndarray, columns) -> Float64MultiArray:
+    """A truth-style batch: dim[0] the samples, dim[1] the columns named in its label."""
+    m = Float64MultiArray()
+    m.layout.dim = [MultiArrayDimension(label="samples", size=rows.shape[0], stride=rows.size),
+                    MultiArrayDimension(label=",".join(columns), size=rows.shape[1], stride=rows.shape[1])]
+    m.data = rows.reshape(-1).tolist()
+    return m
+
+
 class BenchPublisher(Node):
     def __init__(self, name="fake_bench", context=None):
         super().__init__(name, context=context)
@@ -96,12 +105,7 @@ class BenchPublisher(Node):
                     self.published["/amb/control_current"].append(c)
                     k += 1
                     next_ctrl = r[0] + controller_every
-            m = Float64MultiArray()
-            m.layout.dim = [MultiArrayDimension(label="samples", size=rows.shape[0], stride=rows.size),
-                            MultiArrayDimension(label=",".join(TRUTH_COLUMNS), size=rows.shape[1],
-                                                stride=rows.shape[1])]
-            m.data = rows.reshape(-1).tolist()
-            self.truth_pub.publish(m)
+            self.truth_pub.publish(_batch(rows, TRUTH_COLUMNS))
             self.published["/amb/truth/signals"].append(rows.copy())
             loop = np.empty((rows.shape[0], len(LOOP_COLUMNS)))
             loop[:, 0] = rows[:, 0]
@@ -109,12 +113,7 @@ class BenchPublisher(Node):
             loop[:, 2:6] = rows[:, 1:5]
             loop[:, 6:10] = CURRENTS
             loop[:, 10:14] = 1.0
-            m = Float64MultiArray()
-            m.layout.dim = [MultiArrayDimension(label="samples", size=loop.shape[0], stride=loop.size),
-                            MultiArrayDimension(label=",".join(LOOP_COLUMNS), size=loop.shape[1],
-                                                stride=loop.shape[1])]
-            m.data = loop.reshape(-1).tolist()
-            self.loop_pub.publish(m)
+            self.loop_pub.publish(_batch(loop, LOOP_COLUMNS))
             self.published["/amb/truth/loop"].append(loop)
             js = JointState(name=["rotor", "left_inner_race"],
                             velocity=[float(rows[-1, COLUMN["rotor_speed"]]),
