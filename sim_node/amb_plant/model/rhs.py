@@ -104,7 +104,6 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     ``work`` is a scratch array of at least ``WORK_SIZE`` entries.
     """
     m = p[L.P_ROTOR_MASS]
-    jt = p[L.P_ROTOR_TRANSVERSE_MOI]
     jz = p[L.P_ROTOR_POLAR_MOI]
     inv_m = p[L.P_INV_ROTOR_MASS]
     inv_jt = p[L.P_INV_ROTOR_TRANSVERSE_MOI]
@@ -149,7 +148,6 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     stick_first = -1
 
     mi = p[L.P_INNER_RACE_MASS]
-    jbi = p[L.P_INNER_RACE_MOI]
     inv_mi = p[L.P_INV_INNER_RACE_MASS]
     inv_jbi = p[L.P_INV_INNER_RACE_MOI]
     inv_mo = p[L.P_INV_MID_RACE_MASS]
@@ -356,10 +354,10 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
             work[_W_A0 + k] = ((ajx - work[_W_RACE_AX + k]) * txk + (ajy - work[_W_RACE_AY + k]) * tyk
                                - vt * vn / work[_W_DIST + k] + rr * spin_acc - rb * work[_W_RACE_ALPHA + k])
             work[_W_A0 + k] += aux[k * L.AUX_CB_SIZE + L.AUX_SLIP_VELOCITY] / p[L.P_STICK_RELAXATION_TIME]
-        w_self = 1.0 / mi + rb * rb / jbi
+        w_self = inv_mi + rb * rb * inv_jbi
         if n_stick == 1:
             k = stick_first
-            wkk = 1.0 / m + work[_W_ZC + k] * work[_W_ZC + k] / jt + rr * rr / jz + w_self
+            wkk = inv_m + work[_W_ZC + k] * work[_W_ZC + k] * inv_jt + rr * rr * inv_jz + w_self
             lam = work[_W_A0 + k] / wkk
             if k == 0:
                 lam0 = lam
@@ -367,9 +365,9 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
                 lam1 = lam
         else:
             tt = work[_W_TANG_X + 0] * work[_W_TANG_X + 1] + work[_W_TANG_Y + 0] * work[_W_TANG_Y + 1]
-            w00 = 1.0 / m + work[_W_ZC + 0] * work[_W_ZC + 0] / jt + rr * rr / jz + w_self
-            w11 = 1.0 / m + work[_W_ZC + 1] * work[_W_ZC + 1] / jt + rr * rr / jz + w_self
-            w01 = tt * (1.0 / m + work[_W_ZC + 0] * work[_W_ZC + 1] / jt) + rr * rr / jz
+            w00 = inv_m + work[_W_ZC + 0] * work[_W_ZC + 0] * inv_jt + rr * rr * inv_jz + w_self
+            w11 = inv_m + work[_W_ZC + 1] * work[_W_ZC + 1] * inv_jt + rr * rr * inv_jz + w_self
+            w01 = tt * (inv_m + work[_W_ZC + 0] * work[_W_ZC + 1] * inv_jt) + rr * rr * inv_jz
             det = w00 * w11 - w01 * w01
             lam0 = (w11 * work[_W_A0 + 0] - w01 * work[_W_A0 + 1]) / det
             lam1 = (w00 * work[_W_A0 + 1] - w01 * work[_W_A0 + 0]) / det
