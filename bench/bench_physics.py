@@ -169,9 +169,10 @@ def main(argv=None):
     duration = 0.1 if args.quick else 0.5
     # The drop is chaotic: each seed (cage angles, drop phase) takes its own path and step count,
     # so the figure is measured on several and the median is the one compared with the target.
-    rates = []
+    rates, cuts = [], {}
     for seed in DROP_SEEDS:
-        _, seeded = state_at_cut(seed=seed)
+        cuts[seed] = state_at_cut(seed=seed)
+        seeded = cuts[seed][1]
         wall, evals, steps, events = best_of(2, lambda: ours(clone(seeded), duration))
         rates.append(duration / wall)
         print(f"full model DDCB, seed {seed}, {duration:.1f} s after the cut: {wall:.2f} s wall -> "
@@ -179,7 +180,7 @@ def main(argv=None):
               f"[{evals} rhs evals, {steps} steps, {events} events, {wall / evals * 1e6:.2f} us/eval]")
     print(f"full model DDCB, median over seeds {list(DROP_SEEDS)}: {float(np.median(rates)):.2f} simulated s "
           f"per wall s (range {min(rates):.2f}-{max(rates):.2f})   target >= 1")
-    params, cut = state_at_cut()
+    params, cut = cuts[DROP_SEEDS[0]]       # the scipy comparisons start from the first seed's cut
 
     results = {}
     for name in ("ours", "RK45", "LSODA"):
