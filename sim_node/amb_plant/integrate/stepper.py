@@ -6,8 +6,11 @@ interpolant. It differs from ``solve_ivp`` where the bench needs it:
 
 * it *advances to a requested time* and returns, keeping the step size, so the ROS node can
   step it sample by sample (zero-order-hold inputs) at no extra cost;
-* it returns at the first event (a crossing of an event function from > 0 to <= 0) with the
-  state at the event time, so the caller can switch the contact mode and continue;
+* it returns at the first event (an event function that was >= 0 turning < 0) with the
+  state just past the root (on the < 0 side), so the caller can switch the contact mode and
+  continue. An event function is *armed* at 0: the located state of one mode is often exactly
+  on its boundary (penetration 0.0), so the next mode's function starts at 0 (or -0.0), and a
+  journal that presses straight back in must still raise the contact event;
 * it writes the state on a fixed output grid from the interpolant (no step-size cap).
 
 Error control. For the step from y0 to y1 with error estimate err = h sum_i e_i k_i::
@@ -221,8 +224,8 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
         first = -1
         theta_event = 2.0
         for ev in range(L.N_EVENT):
-            if g0[ev] > 0.0 and g1[ev] <= 0.0:
-                # Illinois false position on theta in (lo, hi]
+            if g0[ev] >= 0.0 and g1[ev] < 0.0:
+                # Illinois false position on theta: g >= 0 at lo, g < 0 at hi
                 lo = 0.0
                 hi = 1.0
                 glo = g0[ev]
@@ -234,7 +237,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
                         theta = 0.5 * (lo + hi)
                     gm = _event_at(theta, t, h, y, ynew, k, n_stages, dense, hermite, p, u, mode,
                                    ytmp, ftmp, auxtmp, gtmp, work, stats, ev)
-                    if gm > 0.0:
+                    if gm >= 0.0:
                         lo = theta
                         glo = gm
                         if side == -1:

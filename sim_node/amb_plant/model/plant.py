@@ -315,15 +315,16 @@ class Plant:
 
     def _resolve_simultaneous(self, handled: int) -> None:
         """Apply events that fell on the same instant as ``handled`` (e.g. both journals touching
-        down together in a symmetric drop): their functions are already <= 0, so the stepper,
-        which looks for crossings from > 0, would never report them."""
+        down together in a symmetric drop): their functions are already < 0, so the stepper,
+        which looks for functions turning from >= 0 to < 0, would never report them. A function
+        exactly at 0 is left armed: the stepper reports it if it turns negative."""
         from .rhs import event_values
         g = np.empty(L.N_EVENT)
         done = {handled}
         for _ in range(2 * L.N_EVENT):
             aux = self.outputs()
             event_values(self.y, self.p, self.mode, aux, g)
-            pending = [ev for ev in range(L.N_EVENT) if ev not in done and g[ev] <= 0.0]
+            pending = [ev for ev in range(L.N_EVENT) if ev not in done and g[ev] < 0.0]
             if not pending:
                 return
             ev = pending[0]

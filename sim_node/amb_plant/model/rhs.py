@@ -448,7 +448,7 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
 
 @njit(cache=True, error_model="numpy")
 def event_values(y, p, mode, aux, g):
-    """Event functions (a crossing from > 0 to <= 0 is an event), two per catcher bearing.
+    """Event functions (a function at >= 0 turning < 0 is an event), two per catcher bearing.
 
     EVENT_CONTACT: -delta while free (onset), +delta in contact (separation).
     EVENT_FRICTION: in slip, slip velocity times the slip sign (reversal); in stick,
