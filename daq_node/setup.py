@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
-    install_requires=["setuptools", "numpy", "PyYAML", "mcap", "rosbags", "zstandard", "matplotlib"],
+    install_requires=["setuptools", "numpy", "PyYAML", "mcap", "rosbags", "zstandard", "matplotlib", "foxglove-sdk"],
     zip_safe=False,
     maintainer="AMB bench developers",
     maintainer_email="bench@example.invalid",
@@ -21,6 +21,7 @@ setup(
     entry_points={
         "console_scripts": [
             "daq_node = daq_node.node:main",
+            "foxglove_bridge = daq_node.foxglove_bridge:main",
             "amb-analyze = amb_daq.report:main",
             "amb-bag-repair = amb_daq.repair:main",
         ],

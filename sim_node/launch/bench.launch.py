@@ -3,9 +3,12 @@
     ros2 launch sim_node bench.launch.py                      # DDCB, lockstep, paper defaults
     ros2 launch sim_node bench.launch.py catcher:=sdcb daq:=false
     ros2 service call /amb/fail std_srvs/srv/Trigger
+    ros2 launch sim_node bench.launch.py foxglove:=true foxglove_port:=8765     # + live view
 
 Arguments: params_file (default: the installed config/bench.yaml), catcher (ddcb | sdcb),
-daq (true | false). Ctrl-C stops every node (launch sends SIGINT to each).
+daq (true | false), foxglove (false | true: daq_node's foxglove_bridge, the Foxglove live view),
+foxglove_port (8765), foxglove_address (127.0.0.1; another address, given here on purpose,
+serves the live view to other machines). Ctrl-C stops every node (launch sends SIGINT to each).
 
 Network as with amb-bench (sim_node.bringup.network_env, README "Network"): closed to other
 machines by default - ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the installed
@@ -44,6 +47,13 @@ def generate_launch_description():
                       namespace="amb", output="screen", parameters=[params_file])
     daq = Node(package="daq_node", executable="daq_node", name="daq_node", namespace="amb", output="screen",
                parameters=[params_file, {"catcher": catcher}], condition=IfCondition(LaunchConfiguration("daq")))
+    # the live view (amb-bench up --foxglove): the address argument is the on-purpose switch, as
+    # amb-bench's --foxglove-address; its default is loopback
+    foxglove = Node(package="daq_node", executable="foxglove_bridge", name="foxglove_bridge", namespace="amb",
+                    output="screen", parameters=[params_file, {
+                        "port": LaunchConfiguration("foxglove_port"),
+                        "address": LaunchConfiguration("foxglove_address"), "open_to_network": True}],
+                    condition=IfCondition(LaunchConfiguration("foxglove")))
     # like amb-bench up: when one node ends, stop the others
     stop_all = [RegisterEventHandler(OnProcessExit(target_action=action, on_exit=[
         EmitEvent(event=Shutdown(reason=f"{name} exited"))])) for name, action in
@@ -54,5 +64,10 @@ def generate_launch_description():
                               description="ROS parameters file of the three nodes"),
         DeclareLaunchArgument("catcher", default_value="ddcb", description="catcher bearing: ddcb | sdcb"),
         DeclareLaunchArgument("daq", default_value="true", description="start daq_node (recording)"),
-        sim, controller, daq, *stop_all,
+        DeclareLaunchArgument("foxglove", default_value="false",
+                              description="start the Foxglove live view (daq_node foxglove_bridge)"),
+        DeclareLaunchArgument("foxglove_port", default_value="8765", description="port of the live view"),
+        DeclareLaunchArgument("foxglove_address", default_value="127.0.0.1",
+                              description="address of the live view (not loopback: open to other machines)"),
+        sim, controller, daq, foxglove, *stop_all,
     ])

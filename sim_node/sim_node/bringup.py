@@ -1,6 +1,6 @@
 """amb-bench: bring the bench up, trigger the drop, run the demo (no ROS install needed).
 
-    amb-bench up [--catcher sdcb] [--no-daq] [--set sim_node.seed=3] [--params FILE]
+    amb-bench up [--catcher sdcb] [--no-daq] [--set sim_node.seed=3] [--params FILE] [--foxglove [PORT]]
     amb-bench fail          # == ros2 service call /amb/fail std_srvs/srv/Trigger
     amb-bench restore       # == ros2 service call /amb/restore std_srvs/srv/Trigger
     amb-bench demo          # DDCB then SDCB drop, two bags under bags/, then amb-analyze
@@ -34,6 +34,7 @@ NODES = {
     "sim_node": "sim_node.sim",
     "controller_node": "controller_node.node",
     "daq_node": "daq_node.node",
+    "foxglove_bridge": "daq_node.foxglove_bridge",      # only with amb-bench up --foxglove
 }
 
 
@@ -383,12 +384,45 @@ def cmd_trigger(service: str, args) -> int:
 
 
 # ---- up ------------------------------------------------------------------------------------------
+FOXGLOVE_PORT = 8765
+
+
+def _port(text: str) -> int:
+    """A --foxglove PORT: an integer in [0, 65535] (0 = any free port)."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {text!r} is refused: accepted an integer in [0, 65535] "
+                                         f"(0 = any free port)")
+    return port
+
+
+def foxglove_bridge_sets(args, sets: dict) -> list[str]:
+    """--foxglove [PORT] / --foxglove-address: the live view's node and its parameters (README, Foxglove).
+
+    The address flag is the on-purpose switch: only with it may the server bind to an address
+    that is not loopback (foxglove_bridge refuses one otherwise, like the closed DDS network).
+    """
+    if args.foxglove is None:
+        if args.foxglove_address:
+            raise SystemExit("amb-bench: --foxglove-address needs --foxglove [PORT]")
+        return []
+    sets["foxglove_bridge.port"] = args.foxglove
+    if args.foxglove_address:
+        sets["foxglove_bridge.address"] = args.foxglove_address
+        sets["foxglove_bridge.open_to_network"] = True
+    return ["foxglove_bridge"]
+
+
 def cmd_up(args) -> int:
     sets = _parse_sets(args.set)
     if args.catcher:
         sets["sim_node.catcher"] = args.catcher
         sets["daq_node.catcher"] = args.catcher
     nodes = ["sim_node", "controller_node"] + ([] if args.no_daq else ["daq_node"])
+    nodes += foxglove_bridge_sets(args, sets)
     bench = Bench(args.params, sets, nodes)
     stop = {"sig": None}
 
@@ -543,6 +577,11 @@ def main(argv=None) -> int:
     up.add_argument("--catcher", choices=("ddcb", "sdcb"))
     up.add_argument("--no-daq", action="store_true", help="start only sim_node and controller_node")
     up.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="parameter override for one node")
+    up.add_argument("--foxglove", nargs="?", type=_port, const=FOXGLOVE_PORT, metavar="PORT",
+                    help=f"also start the Foxglove live view (foxglove_bridge) on ws://127.0.0.1:PORT "
+                         f"(default {FOXGLOVE_PORT})")
+    up.add_argument("--foxglove-address", metavar="ADDRESS",
+                    help="serve the live view on ADDRESS instead of loopback (opens it to other machines)")
     for name, help_ in (("fail", "cut the AMB power (/amb/fail)"), ("restore", "re-levitate (/amb/restore)")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--timeout", type=float, default=120.0, help="wall seconds to wait for the answer")

@@ -58,13 +58,15 @@ def test_launch_file_starts_the_bench_nodes_with_the_bench_parameters(launch_api
     desc = _evaluate()
     items = desc.args[0]
     nodes = [i for i in items if type(i).__name__ == "Node"]
-    assert {n.kwargs["package"] for n in nodes} == set(NODES) == {"sim_node", "controller_node", "daq_node"}
+    assert {n.kwargs["name"] for n in nodes} == set(NODES) == {"sim_node", "controller_node", "daq_node",
+                                                               "foxglove_bridge"}
     scripts = {ep.name: ep.value for ep in entry_points(group="console_scripts")}
     for n in nodes:
         kw = n.kwargs
-        assert kw["namespace"] == "amb" and kw["name"] == kw["package"]
+        assert kw["namespace"] == "amb" and kw["name"] == kw["executable"]
         # the executable is the package's console script, the module amb-bench runs
-        assert scripts[kw["executable"]] == NODES[kw["package"]] + ":main"
+        assert scripts[kw["executable"]] == NODES[kw["name"]] + ":main"
+        assert NODES[kw["name"]].split(".")[0] == kw["package"]
         assert type(kw["parameters"][0]).__name__ == "LaunchConfiguration"
         assert kw["parameters"][0].args == ("params_file",)
     args = {a.args[0]: a.kwargs["default_value"] for a in items if type(a).__name__ == "DeclareLaunchArgument"}

@@ -1,0 +1,208 @@
+"""foxglove_bridge: the bench live in the Foxglove app (thin adapter around amb_daq.live_view).
+
+    amb-bench up --foxglove [PORT]                     # starts it with the bench (default 8765)
+    ros2 launch sim_node bench.launch.py foxglove:=true foxglove_port:=8765
+
+Subscribes (raw CDR, best effort for the 1 kHz and batch topics) to the bench's and the DAQ's
+topics and hands the bytes to :class:`amb_daq.live_view.LiveView`, which serves them on a
+Foxglove WebSocket server (foxglove-sdk) with their ROS 2 schemas, thinned to a browser's rate
+(see that module for how). The subscriptions are not served by the executor: every
+``poll_period_s`` (20 ms) the node takes whatever queued on all of them at once, so the process
+wakes ~50 times per wall second whatever the message rate (one executor callback per message
+woke it ~300 times and took the CPU from the lockstep loop at every wake-up). The app's service calls on ``/amb/fail``, ``/amb/restore``,
+``/daq/start_recording`` and ``/daq/stop_recording`` are forwarded to the ROS services of the
+same names and answered with their std_srvs/Trigger response.
+
+Parameters (read-only unless said): ``port`` (8765; 0 = any free port), ``address``
+(127.0.0.1), ``open_to_network`` (false: an address that is not loopback is refused, exit code
+2), ``max_rate_hz`` (50, per topic, settable at run time), ``batch_row_stride`` (10, settable at
+run time), ``service_timeout_s`` (120 s wall, settable at run time). A bad value at start-up
+ends the node with exit code 2 and one line naming the parameter, the value and the accepted
+range; so does a port that cannot be bound. SIGINT/SIGTERM stop the server and exit 0.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+import time
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from amb_daq.live_view import DEFAULT_PORT, SERVICES, LiveView, LiveViewError, is_loopback, live_topics
+from daq_node.node import MSG_CLASSES
+from sim_node.lockstep import NotExecuted
+
+# name -> (default, type, description with unit, range or None, read_only)
+BRIDGE_PARAMETERS = {
+    "port": (DEFAULT_PORT, "int", "TCP port of the Foxglove WebSocket server (0 = any free port)", (0, 65535), True),
+    "address": ("127.0.0.1", "string", "address the server binds to; not loopback only with open_to_network",
+                None, True),
+    "open_to_network": (False, "bool", "allow a non-loopback address (the live view opened to other machines "
+                        "on purpose)", None, True),
+    "max_rate_hz": (50.0, "double", "most messages per wall second per thinned topic (Hz)", (0.1, 1000.0), False),
+    "batch_row_stride": (10, "int", "keep every n-th row of the 100 kHz batches (rows)", (1, 100000), False),
+    "service_timeout_s": (120.0, "double", "longest wait for a forwarded service's answer (s, wall clock)",
+                          (0.1, 3600.0), False),
+    "poll_period_s": (0.02, "double", "wall seconds between two takes of the queued messages (s)", (0.001, 1.0),
+                      True),
+}
+#: wall seconds a forwarded call waits for its ROS service to be discovered
+SERVICE_WAIT_S = 5.0
+#: most messages taken from one subscription per poll (its queue depth is 10, events 100)
+TAKE_LIMIT = 200
+
+
+def _qos(q: dict) -> QoSProfile:
+    return QoSProfile(
+        depth=int(q.get("depth", 10)) or 10, history=HistoryPolicy.KEEP_LAST,
+        reliability=(ReliabilityPolicy.BEST_EFFORT if q.get("reliability") == "best_effort"
+                     else ReliabilityPolicy.RELIABLE),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.get("durability") == "transient_local"
+                    else DurabilityPolicy.VOLATILE))
+
+
+def _ignore(_msg) -> None:
+    pass
+
+
+class ParameterSetupError(RuntimeError):
+    """A start-up parameter is refused: the message is the one line to print."""
+
+
+class FoxgloveBridge(Node):
+    def __init__(self):
+        super().__init__("foxglove_bridge")
+        self._declare_all()
+        p = {n: self.get_parameter(n).value for n in BRIDGE_PARAMETERS}
+        self.service_timeout_s = p["service_timeout_s"]
+        self.clients_by_name = {name: self.create_client(Trigger, name) for name in SERVICES}
+        try:
+            self.view = LiveView(self._call_service, address=p["address"], port=p["port"],
+                                 open_to_network=p["open_to_network"], max_rate_hz=p["max_rate_hz"],
+                                 batch_row_stride=p["batch_row_stride"])
+        except LiveViewError as exc:
+            raise ParameterSetupError(str(exc)) from None
+        polled = NotExecuted()
+        self.polled = [(topic, self.create_subscription(MSG_CLASSES[lt.msgtype], topic, _ignore, _qos(lt.qos),
+                                                        raw=True, callback_group=polled))
+                       for topic, lt in live_topics().items()]
+        self.clock_sub = self.create_subscription(ClockMsg, "/clock", _ignore, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True, callback_group=polled)
+        self.poll_period_s = p["poll_period_s"]
+        self.add_on_set_parameters_callback(self._on_set)
+        self.create_timer(0.1, self.view.tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        where = "OPEN to other machines" if not is_loopback(self.view.address) else "loopback only"
+        self.get_logger().info(f"Foxglove live view on {self.view.url} ({where}): {len(self.view.channels)} topics, "
+                               f"services {', '.join(SERVICES)}; thinned topics at most {p['max_rate_hz']:g} Hz, "
+                               f"batches every {p['batch_row_stride']}th row")
+
+    def _declare_all(self):
+        kinds = {"string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL,
+                 "double": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETER_INTEGER}
+        for name, (default, kind, desc, rng, ro) in BRIDGE_PARAMETERS.items():
+            d = ParameterDescriptor(name=name, description=desc, read_only=ro, type=kinds[kind])
+            if rng and kind == "double":
+                d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]), to_value=float(rng[1]))]
+            if rng and kind == "int":
+                d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
+            try:
+                self.declare_parameter(name, default, d)
+            except Exception as exc:  # noqa: BLE001 - rclpy raises several types; all end start-up
+                ov = self._parameter_overrides.get(name)
+                given = ov.value if ov is not None else "?"
+                what = (f"accepted [{rng[0]:g}, {rng[1]:g}]" if rng else f"accepted a {type(default).__name__}")
+                raise ParameterSetupError(f"parameter {name} = {given!r} is refused: {what} "
+                                          f"({exc.__class__.__name__})") from None
+
+    def _on_set(self, params):
+        values = {n: self.get_parameter(n).value for n in ("max_rate_hz", "batch_row_stride", "service_timeout_s")}
+        values.update({p.name: p.value for p in params if p.name in values})
+        self.view.set_rates(values["max_rate_hz"], values["batch_row_stride"])
+        self.service_timeout_s = values["service_timeout_s"]
+        return SetParametersResult(successful=True)
+
+    def poll(self):
+        """Forward every message queued on the bridged topics since the last poll."""
+        on_message = self.view.on_message
+        for topic, sub in self.polled:
+            handle, msg_type = sub.handle, sub.msg_type
+            for _ in range(TAKE_LIMIT):
+                taken = handle.take_message(msg_type, True)
+                if taken is None:
+                    break
+                try:
+                    on_message(topic, taken[0])
+                except Exception as exc:  # noqa: BLE001 - a malformed message must not stop the view
+                    self.get_logger().warning(f"{topic}: message not forwarded ({exc.__class__.__name__}: {exc})",
+                                              throttle_duration_sec=5.0)
+        latest = None
+        while (taken := self.clock_sub.handle.take_message(self.clock_sub.msg_type, True)) is not None:
+            latest = taken[0]
+        if latest is not None:
+            self.view.on_clock(latest)
+
+    def _call_service(self, name: str) -> bytes:
+        """Call the ROS Trigger service ``name`` (from a foxglove-sdk worker thread) -> CDR response."""
+        client = self.clients_by_name[name]
+        if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
+            raise RuntimeError(f"service {name} not available (waited {SERVICE_WAIT_S:g} s)")
+        done = threading.Event()
+        future = client.call_async(Trigger.Request())
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(self.service_timeout_s):
+            future.cancel()
+            raise RuntimeError(f"service {name} did not answer within {self.service_timeout_s:g} s")
+        response = future.result()
+        self.get_logger().info(f"{name} called from Foxglove: success={response.success}, {response.message}")
+        return serialize_message(response)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"signal": None}
+
+    def on_signal(signum, _frame):
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = FoxgloveBridge()
+    except ParameterSetupError as exc:
+        print(f"foxglove_bridge: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        next_poll = time.monotonic()
+        while stop["signal"] is None:
+            # the executor serves the service clients and the timer; the topics are polled
+            executor.spin_once(timeout_sec=max(next_poll - time.monotonic(), 0.0))
+            if time.monotonic() >= next_poll:
+                node.poll()
+                next_poll = max(next_poll + node.poll_period_s, time.monotonic())
+    finally:
+        node.view.close()
+        node.get_logger().info(f"shutdown ({signal.Signals(stop['signal']).name if stop['signal'] else 'exit'}): "
+                               f"forwarded {sum(node.view.forwarded.values())} messages, "
+                               f"{sum(node.view.dropped.values())} thinned out")
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,425 @@
+"""The Foxglove live view (`amb-bench up --foxglove PORT`) seen as the Foxglove app sees it.
+
+A client written here from the WebSocket protocol spec (foxglove/ws-protocol, docs/spec.md: the
+v1 protocol, which foxglove-sdk serves under the subprotocol name ``foxglove.sdk.v1``; JSON
+serverInfo / advertise / advertiseServices / subscribe, binary Message Data 0x01, Time 0x02,
+Service Call Request 0x02 and Response 0x03, little-endian) talks to the user's command on a
+private ROS domain; message payloads are decoded with rosbags' Jazzy typestore (not the code
+that serves them), the Trigger response with types built from the schema text the server
+advertised. The layout file is checked against what the server advertises and what a bag the
+bench recorded in the same run holds (read with rosbags).
+"""
+from __future__ import annotations
+
+import json
+import os
+import queue
+import re
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+import websockets.sync.client as ws_client
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from websockets.exceptions import InvalidStatus
+
+from _graph import STARTUP_S
+
+ROOT = Path(__file__).resolve().parents[2]
+LAYOUT = ROOT / "docs" / "foxglove" / "bench_layout.json"
+BRINGUP = [sys.executable, "-m", "sim_node.bringup"]
+BRIDGE = [sys.executable, "-m", "daq_node.foxglove_bridge"]
+SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]   # what the app offers; the SDK takes the 2nd
+JOINTS = ["rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_right_inner_race",
+          "cb_right_intermediate_race"]
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class FoxgloveClient:
+    """A Foxglove WebSocket protocol client: a reader thread files what the server sends."""
+
+    def __init__(self, port, timeout=STARTUP_S, subprotocols=SUBPROTOCOLS):
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                self.ws = ws_client.connect(f"ws://127.0.0.1:{port}", subprotocols=subprotocols, proxy=None,
+                                            max_size=None, open_timeout=5, legacy=True)
+                break
+            except (OSError, TimeoutError):
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"no Foxglove server on port {port} within {timeout:g} s") from None
+                time.sleep(0.5)
+        self.lock = threading.Lock()
+        self.ops: dict[str, list] = {}
+        self.channels: dict[int, dict] = {}
+        self.subscriptions: dict[int, dict] = {}
+        self.messages: list[tuple[str, int, bytes]] = []     # (topic, log time ns, payload)
+        self.times: list[int] = []
+        self.responses: dict[int, queue.Queue] = {}
+        self._stop = False
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        while not self._stop:
+            try:
+                m = self.ws.recv(timeout=0.5)
+            except TimeoutError:
+                continue
+            except Exception:  # noqa: BLE001 - connection closed: the test's assertions tell
+                return
+            if isinstance(m, str):
+                j = json.loads(m)
+                with self.lock:
+                    self.ops.setdefault(j["op"], []).append(j)
+                    if j["op"] == "advertise":
+                        self.channels.update({c["id"]: c for c in j["channels"]})
+                if j["op"] == "serviceCallFailure":
+                    self._reply(j["callId"]).put(("failure", j["message"]))
+                continue
+            op = m[0]
+            if op == 0x01:
+                sub, t_ns = struct.unpack_from("<IQ", m, 1)
+                with self.lock:
+                    self.messages.append((self.subscriptions[sub]["topic"], t_ns, bytes(m[13:])))
+            elif op == 0x02:
+                with self.lock:
+                    self.times.append(struct.unpack_from("<Q", m, 1)[0])
+            elif op == 0x03:
+                service_id, call_id, n = struct.unpack_from("<III", m, 1)
+                self._reply(call_id).put((m[13:13 + n].decode(), bytes(m[13 + n:])))
+
+    def _reply(self, call_id) -> queue.Queue:
+        with self.lock:
+            return self.responses.setdefault(call_id, queue.Queue())
+
+    def wait(self, predicate, timeout, what):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+    def count(self, topic) -> int:
+        with self.lock:
+            return sum(1 for tp, _t, _r in self.messages if tp == topic)
+
+    def subscribe_all(self):
+        with self.lock:
+            subs = [{"id": i, "channelId": cid} for i, cid in enumerate(sorted(self.channels))]
+            self.subscriptions = {s["id"]: self.channels[s["channelId"]] for s in subs}
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    def decoded(self, topic):
+        """(log time ns, message) of every message received on ``topic``, decoded by rosbags."""
+        with self.lock:
+            items = [(t, raw) for tp, t, raw in self.messages if tp == topic]
+            schema = next(c["schemaName"] for c in self.channels.values() if c["topic"] == topic)
+        return [(t, TS.deserialize_cdr(raw, schema)) for t, raw in items]
+
+    def services(self) -> dict:
+        with self.lock:
+            return {s["name"]: s for adv in self.ops.get("advertiseServices", []) for s in adv["services"]}
+
+    def call(self, name, call_id, timeout=120.0):
+        """A Trigger call through the protocol -> ("cdr", payload) or ("failure", message)."""
+        service = self.services()[name]
+        empty_request = b"\x00\x01\x00\x00" + b"\x00"       # CDR LE header + the empty struct's one byte
+        self.ws.send(struct.pack("<BIII", 0x02, service["id"], call_id, 3) + b"cdr" + empty_request)
+        try:
+            return self._reply(call_id).get(timeout=timeout)
+        except queue.Empty:
+            raise AssertionError(f"no answer to {name} within {timeout:g} s") from None
+
+    def close(self):
+        self._stop = True
+        self.ws.close()
+        self.reader.join(timeout=5)
+
+
+def trigger_response(client, name, call_id):
+    """(success, message) of a Trigger call, decoded with the advertised response schema."""
+    encoding, payload = client.call(name, call_id)
+    assert encoding == "cdr", f"{name}: {encoding}: {payload}"
+    response = client.services()[name]["response"]
+    assert response["schemaEncoding"] == "ros2msg"
+    name = response["schemaName"].replace("/srv/", "/msg/")     # rosbags files every type under pkg/msg
+    ts = get_typestore(Stores.EMPTY)
+    ts.register(get_types_from_msg(response["schema"], name))
+    msg = ts.deserialize_cdr(payload, name)
+    return bool(msg.success), msg.message
+
+
+def layout_topics(layout) -> tuple[set[str], set[str], set[str]]:
+    """(ROS topics, user-script output topics, services) the layout names."""
+    topics, outputs, services = set(), set(), set()
+
+    def topic_of(path):
+        m = re.match(r'^(/[^.\[{\s]+)', path or "")
+        return m.group(1) if m else None
+
+    def walk(node):
+        if isinstance(node, dict):
+            if node.get("type") == "panel":
+                cfg = node.get("config") or {}
+                for key in ("topicPath", "topicToRender", "messagePath"):
+                    if cfg.get(key):
+                        topics.add(topic_of(cfg[key]))
+                for series in cfg.get("paths") or []:
+                    for key in ("value", "xValuePath"):
+                        if series.get(key):
+                            topics.add(topic_of(series[key]))
+                if (cfg.get("xAxisPath") or {}).get("value"):
+                    topics.add(topic_of(cfg["xAxisPath"]["value"]))
+                if cfg.get("serviceName"):
+                    services.add(cfg["serviceName"])
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(layout["content"])
+    for script in layout["userScripts"].values():
+        src = script["sourceCode"]
+        inputs = re.search(r"export const inputs = \[([^\]]*)\]", src).group(1)
+        topics.update(re.findall(r'"([^"]+)"', inputs))
+        outputs.add(re.search(r'export const output = "([^"]+)"', src).group(1))
+    topics.discard(None)
+    return topics - outputs, outputs, services
+
+
+# ---- ROS-free parts ----------------------------------------------------------------------------
+def test_batch_thinning_keeps_evenly_spaced_rows_across_batches():
+    """Every stride-th control sample survives, also when batches are not multiples of the stride:
+    the kept times are those of a grid with spacing stride x Ts (closed form), across batches."""
+    from amb_daq.live_view import BatchThinner
+    from amb_daq.session import RosbagsCodec
+    codec = RosbagsCodec()
+    thin = BatchThinner(codec, stride=7)
+    ts_s = 1e-5
+    k = np.arange(0, 1000)
+    kept = []
+    for start, stop in ((0, 100), (100, 103), (103, 250), (250, 1000)):
+        rows = np.column_stack([k[start:stop] * ts_s, k[start:stop] * 2.0])
+        raw, t_ns = thin.thin(codec.multiarray(["t", "x"], rows))
+        if raw is None:                       # 100..102: no multiple of 7 in it
+            assert (start, stop) == (100, 103) and t_ns is None
+            continue
+        cols, out = codec.batch(codec.decode(raw, "std_msgs/msg/Float64MultiArray"))
+        assert cols == ["t", "x"] and t_ns == round(out[-1, 0] * 1e9)
+        kept.append(out)
+    kept = np.concatenate(kept)
+    np.testing.assert_allclose(kept[:, 0], np.arange(0, 1000, 7) * ts_s, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(kept[:, 1], np.arange(0, 1000, 7) * 2.0)
+
+
+def test_bind_address_rule():
+    from amb_daq.live_view import LiveViewError, check_bind_address
+    assert check_bind_address("127.0.0.1", False) == "127.0.0.1"
+    assert check_bind_address("::1", False) == "::1"
+    assert check_bind_address("localhost", False) == "localhost"
+    for address in ("0.0.0.0", "192.168.1.20", "::", "bench.lab"):
+        with pytest.raises(LiveViewError, match=f"address = '{re.escape(address)}' is refused.*open_to_network"):
+            check_bind_address(address, False)
+        assert check_bind_address(address, True) == address
+
+
+def test_layout_file_is_generated_from_the_parameters():
+    """The committed layout is what docs/foxglove/make_layout.py writes from paper.yaml (its clearance
+    variable is R_b - R_r of the parameter file), and it parses as a Foxglove layout."""
+    layout = json.loads(LAYOUT.read_text())
+    rc = subprocess.run([sys.executable, str(ROOT / "docs" / "foxglove" / "make_layout.py"), "--check"],
+                        capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr
+    from amb_plant import load_parameters
+    assert layout["version"] == 1
+    assert layout["variables"]["clearance_um"] == pytest.approx(load_parameters().radial_clearance * 1e6)
+    ros, outputs, services = layout_topics(layout)
+    assert outputs == {"/foxglove_script/amb_orbit", "/foxglove_script/amb_event_list"}
+    assert {"/amb/truth/signals", "/amb/events", "/amb/truth/joint_states", "/amb/truth/contact_left",
+            "/amb/truth/contact_right", "/daq/temperature/left_inner_race", "/diagnostics"} <= ros
+    assert services == {"/amb/fail", "/amb/restore", "/daq/start_recording", "/daq/stop_recording"}
+
+
+# ---- the bench ---------------------------------------------------------------------------------
+def test_live_view_of_a_drop(domain, params, tmp_path):
+    """`amb-bench up --foxglove PORT`: the app's view of a drop, triggered from the app.
+
+    Checks, each against a value obtained another way: the rotor spins at the paper's 200 Hz
+    (2 pi 200 rad/s, +-1 %: free spin, no contact while levitated); the journal stays inside the
+    clearance of paper.yaml and the contact force is exactly zero before the cut (no contact
+    while levitated) and not after the drop; the thinned truth batches keep every 10th control
+    sample (spacing 10 Ts, Ts from the parameters); each message is logged at its sim time
+    (header stamp); /amb/fail called through the protocol answers as the ROS service does
+    (success, then 'already failed') and power_cut appears on /amb/events; the recorder's
+    start/stop answer through the protocol; every topic the layout names is advertised and in
+    the bag the DAQ wrote of this drop.
+    """
+    port = free_port()
+    bags = tmp_path / "bags"
+    log = open(tmp_path / "amb-bench.log", "w")
+    env = {**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1"}
+    sets = ["daq_node.bag_dir=" + str(bags), "daq_node.pre_trigger_s=0.05", "daq_node.post_trigger_s=0.005",
+            "daq_node.arrival_slack_s=0.005"]
+    cmd = BRINGUP + ["up", "--foxglove", str(port)] + [a for s in sets for a in ("--set", s)]
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
+    client = None
+    clearance = params.radial_clearance
+    ts_s = 1.0 / params.controller.sample_rate
+    try:
+        client = FoxgloveClient(port)
+        assert client.ws.subprotocol == "foxglove.sdk.v1"
+        client.wait(lambda: "serverInfo" in client.ops and client.channels and "advertiseServices" in client.ops,
+                    30, "serverInfo, advertise and advertiseServices")
+        info = client.ops["serverInfo"][0]
+        assert {"services", "time"} <= set(info["capabilities"]) and info["supportedEncodings"] == ["cdr"]
+        by_topic = {c["topic"]: c for c in client.channels.values()}
+        for topic, msgtype in (("/amb/truth/joint_states", "sensor_msgs/msg/JointState"),
+                               ("/amb/truth/journal_left", "geometry_msgs/msg/PointStamped"),
+                               ("/amb/truth/contact_right", "geometry_msgs/msg/WrenchStamped"),
+                               ("/amb/truth/signals", "std_msgs/msg/Float64MultiArray")):
+            c = by_topic[topic]
+            assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == ("cdr", "ros2msg", msgtype)
+            assert c["schema"] == TS.generate_msgdef(msgtype, ros_version=2)[0]
+        assert "/amb/sensor_voltage" not in by_topic and "/amb/control_current" not in by_topic
+        assert set(client.services()) == {"/amb/fail", "/amb/restore", "/daq/start_recording",
+                                          "/daq/stop_recording"}
+        client.subscribe_all()
+
+        # --- levitated: live messages decoded -----------------------------------------------------
+        wanted = ("/amb/truth/joint_states", "/amb/truth/journal_left", "/amb/truth/journal_right",
+                  "/amb/truth/contact_left", "/amb/truth/contact_right", "/amb/truth/signals")
+        client.wait(lambda: all(client.count(w) >= 5 for w in wanted),
+                    STARTUP_S, "5 live messages on each truth topic")
+        for t_ns, js in client.decoded("/amb/truth/joint_states"):
+            assert list(js.name) == JOINTS
+            assert js.velocity[0] == pytest.approx(2 * np.pi * 200.0, rel=0.01)
+            assert t_ns == js.header.stamp.sec * 1_000_000_000 + js.header.stamp.nanosec
+        for cb in ("left", "right"):
+            for _t, p in client.decoded(f"/amb/truth/journal_{cb}"):
+                assert np.hypot(p.point.x, p.point.y) < clearance
+            for _t, w in client.decoded(f"/amb/truth/contact_{cb}"):
+                assert (w.wrench.force.x, w.wrench.force.y) == (0.0, 0.0)
+        batches = [m for _t, m in client.decoded("/amb/truth/signals")]
+        assert batches[0].layout.dim[1].label.split(",")[0] == "t"
+        for m in batches:                     # every 10th control sample of each batch passed
+            t = m.data.reshape(m.layout.dim[0].size, m.layout.dim[1].size)[:, 0]
+            assert len(t) >= 9 and np.allclose(np.diff(t), 10 * ts_s, rtol=0, atol=1e-9)
+
+        # --- fail from the app ----------------------------------------------------------------------
+        ok, message = trigger_response(client, "/amb/fail", 1)
+        assert ok and message.startswith("power cut at t="), message
+        t_cut = float(message.split("t=")[1].split()[0])
+        ok2, message2 = trigger_response(client, "/amb/fail", 2)
+        assert not ok2 and "already failed" in message2
+
+        def events():
+            return [json.loads(m.data) for _t, m in client.decoded("/amb/events")]
+        client.wait(lambda: any(e["kind"] == "power_cut" for e in events()), 60, "power_cut on /amb/events")
+        cut = [e for e in events() if e["kind"] == "power_cut"]
+        assert abs(cut[0]["t"] - t_cut) <= 1.5 * ts_s
+
+        def touched():
+            return any(w.wrench.force.x != 0.0 or w.wrench.force.y != 0.0
+                       for cb in ("left", "right") for _t, w in client.decoded(f"/amb/truth/contact_{cb}"))
+        client.wait(touched, 120, "a contact force after the drop")
+        with client.lock:
+            times = list(client.times)
+        assert times and times == sorted(times) and times[-1] >= t_cut * 1e9 * 0.99
+
+        # --- the recorder: its auto-triggered bag of the drop, start/stop through the protocol -----
+        def closed_bag():
+            states = [json.loads(m.data) for _t, m in client.decoded("/daq/recording")]
+            return next((s["bag"] for s in states if s.get("state") == "closed" and s.get("bag")), None)
+        client.wait(lambda: closed_bag() is not None, 120, "the drop's bag to be closed")
+        bag = closed_bag()
+        ok, message = trigger_response(client, "/daq/start_recording", 3)
+        assert ok, message
+        ok, message = trigger_response(client, "/daq/stop_recording", 4)
+        assert ok, message
+
+        # --- the layout: every topic it names is live and in the bag ------------------------------
+        layout = json.loads(LAYOUT.read_text())
+        ros_topics, _outputs, services = layout_topics(layout)
+        assert ros_topics <= set(by_topic), ros_topics - set(by_topic)
+        assert services <= set(client.services())
+        with AnyReader([Path(bag)]) as reader:
+            in_bag = {c.topic: c.msgtype for c in reader.connections}
+            counts = {c.topic: c.msgcount for c in reader.connections}
+        assert ros_topics <= set(in_bag), ros_topics - set(in_bag)
+        assert all(counts[tp] > 0 for tp in ros_topics), {tp: counts[tp] for tp in ros_topics}
+        assert all(in_bag[tp] == by_topic[tp]["schemaName"] for tp in ros_topics)
+    finally:
+        if client is not None:
+            client.close()
+        proc.send_signal(signal.SIGINT)
+        try:
+            rc = proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait()
+        log.close()
+    text = (tmp_path / "amb-bench.log").read_text()
+    assert rc == 0, text[-3000:]
+    assert re.search(r"stopped: .*foxglove_bridge exit 0", text), text[-3000:]
+
+
+def _listening(pid, port):
+    """Local addresses the process ``pid`` listens on at ``port`` (psutil)."""
+    return {c.laddr.ip for c in psutil.Process(pid).net_connections(kind="tcp")
+            if c.status == psutil.CONN_LISTEN and c.laddr.port == port}
+
+
+def test_live_view_binds_loopback_and_refuses_another_address_unless_opened(domain):
+    """The bridge alone (no bench): loopback by default; 0.0.0.0 refused with exit code 2 and a line
+    naming the parameter, unless opened on purpose; amb-bench refuses --foxglove-address without
+    --foxglove; a call to a service nobody serves comes back as a failure naming it."""
+    env = {**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1"}
+    port = free_port()
+    p = subprocess.run(BRIDGE + ["--ros-args", "-p", "address:=0.0.0.0", "-p", f"port:={port}"], env=env,
+                       capture_output=True, text=True, timeout=STARTUP_S)
+    assert p.returncode == 2
+    assert "parameter address = '0.0.0.0' is refused" in p.stderr and "open_to_network" in p.stderr
+    p = subprocess.run(BRINGUP + ["up", "--foxglove-address", "0.0.0.0"], env=env, capture_output=True,
+                       text=True, timeout=STARTUP_S)
+    assert p.returncode != 0 and "--foxglove-address needs --foxglove" in p.stderr
+
+    for extra, expected in (([], "127.0.0.1"), (["-p", "address:=0.0.0.0", "-p", "open_to_network:=true"],
+                                                 "0.0.0.0")):
+        port = free_port()
+        proc = subprocess.Popen(BRIDGE + ["--ros-args", "-p", f"port:={port}"] + extra, env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        client = None
+        try:
+            client = FoxgloveClient(port, timeout=60)
+            assert _listening(proc.pid, port) == {expected}
+            if expected == "127.0.0.1":
+                client.wait(lambda: "advertiseServices" in client.ops, 30, "advertiseServices")
+                kind, text = client.call("/amb/fail", 7, timeout=30)
+                assert kind == "failure" and "service /amb/fail not available" in text
+                with pytest.raises(InvalidStatus):      # the protocol's old name alone: refused (HTTP 400)
+                    FoxgloveClient(port, timeout=5, subprotocols=["foxglove.websocket.v1"])
+        finally:
+            if client is not None:
+                client.close()
+            proc.send_signal(signal.SIGINT)
+            out = proc.communicate(timeout=30)[0]
+        assert proc.returncode == 0, out
+        assert ("OPEN to other machines" in out) == (expected == "0.0.0.0"), out
