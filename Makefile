@@ -21,11 +21,11 @@ export PYTHONUNBUFFERED := 1
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt constraints.txt sim_node/setup.py controller_node/setup.py daq_node/setup.py
+$(STAMP): requirements.txt constraints.txt amb_common/setup.py sim_node/setup.py controller_node/setup.py daq_node/setup.py
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip==26.3
 	$(BIN)/python -m pip install --quiet -r requirements.txt -c constraints.txt
-	$(BIN)/python -m pip install --quiet --no-deps -e sim_node -e controller_node -e daq_node
+	$(BIN)/python -m pip install --quiet --no-deps -e amb_common -e controller_node -e sim_node -e daq_node
 	@rm -f $(VENV)/.installed-*
 	@touch $@
 	@echo "setup: $(VENV) ready"

@@ -45,7 +45,7 @@ def pong(executor_mode: bool) -> int:
     import rclpy
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
-    from sim_node.lockstep import LOOP_QOS, Inbox
+    from amb_ros.lockstep import LOOP_QOS, Inbox
 
     rclpy.init()
     node = Node("bench_pong")
@@ -84,7 +84,7 @@ def ping(domain, n, executor_mode=False) -> float:
     from rclpy.context import Context
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
-    from sim_node.lockstep import LOOP_QOS, Inbox
+    from amb_ros.lockstep import LOOP_QOS, Inbox
 
     pin = (lambda: os.sched_setaffinity(0, CPUS[1])) if CPUS else None
     echo = subprocess.Popen([sys.executable, __file__, "--pong"] + (["--executor"] if executor_mode else []),
@@ -197,7 +197,7 @@ def main(argv=None) -> int:
     cpus = sorted(os.sched_getaffinity(0))
     if not args.no_pin and len(cpus) >= 2:
         # both measurements alike: one process per CPU, as the two ends of a real HIL rig, and the
-        # wait sets poll briefly before blocking (sim_node.lockstep.Inbox.spin_s)
+        # wait sets poll briefly before blocking (amb_ros.lockstep.Inbox.spin_s)
         CPUS = ({cpus[0]}, {cpus[1]})
         os.environ.setdefault("AMB_LOCKSTEP_SPIN_US", str(args.spin_us))
     else:

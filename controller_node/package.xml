@@ -3,12 +3,13 @@
 <package format="3">
   <name>controller_node</name>
   <version>0.1.0</version>
-  <description>AMB controller of the rotor-drop bench on the hardware-in-the-loop boundary: the paper's discrete PID per axis (x1, y1, x2, y2) on the eq. 1 voltage chain, amplifier gain and saturation, power relay with the /amb/fail and /amb/restore services (std_srvs/Trigger).</description>
+  <description>AMB controller of the rotor-drop bench on the hardware-in-the-loop boundary: the paper's discrete PID per axis (x1, y1, x2, y2) on the eq. 1 voltage chain, amplifier gain and saturation, power relay with the /amb/fail and /amb/restore services (std_srvs/Trigger). Ships the ROS-free controller library amb_control and the controller core that sim_node's embedded placement runs too.</description>
   <maintainer email="bench@example.invalid">AMB bench developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- never sim_node: sim_node depends on this package (embedded placement) -->
+  <exec_depend>amb_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>sim_node</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -3,10 +3,13 @@
 <package format="3">
   <name>sim_node</name>
   <version>0.1.0</version>
-  <description>Plant of the AMB rotor-drop bench: rigid rotor on two AMBs dropping onto double- or single-decker catcher bearings (ROS-free model amb_plant, controller library amb_control, ROS 2 node sim_node).</description>
+  <description>Plant of the AMB rotor-drop bench: rigid rotor on two AMBs dropping onto double- or single-decker catcher bearings (ROS-free model amb_plant, ROS 2 node sim_node).</description>
   <maintainer email="bench@example.invalid">AMB bench developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>amb_common</exec_depend>
+  <!-- the embedded placement runs controller_node's controller (amb_control, controller core) -->
+  <exec_depend>controller_node</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

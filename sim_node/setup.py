@@ -7,9 +7,7 @@ package_name = "sim_node"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name, "amb_plant", "amb_plant.params", "amb_plant.elements", "amb_plant.model",
-              "amb_plant.integrate", "amb_control"],
-    package_data={"amb_plant.params": ["*.yaml"]},
+    packages=[package_name, "amb_plant", "amb_plant.elements", "amb_plant.model", "amb_plant.integrate"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -21,7 +19,7 @@ setup(
     maintainer="AMB bench developers",
     maintainer_email="bench@example.invalid",
     description="Plant of the AMB rotor-drop bench: rotor, AMBs, catcher bearings (amb_plant), "
-                "the controller library (amb_control) and the ROS 2 sim_node.",
+                "the ROS 2 sim_node (with the embedded controller placement) and amb-bench.",
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={

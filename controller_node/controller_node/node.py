@@ -22,8 +22,10 @@ import math
 import sys
 import time
 
-from sim_node.controller_ros import ControllerServices
-from sim_node.rosparams import declare, load_physics, physics_specs
+from amb_ros.rosparams import declare, load_physics, physics_specs
+from amb_ros.runner import run_node
+
+from .controller_ros import ControllerServices
 
 
 class ControllerNode:
@@ -34,7 +36,7 @@ class ControllerNode:
         from rclpy.qos import QoSProfile
         from std_msgs.msg import Float64MultiArray
 
-        from sim_node import lockstep as LS
+        from amb_ros import lockstep as LS
 
         self.node = node
         self.log = node.get_logger()
@@ -61,7 +63,7 @@ class ControllerNode:
 
     def publish_diagnostics(self):
         from builtin_interfaces.msg import Time
-        from sim_node import diagnostics as D
+        from amb_ros import diagnostics as D
         st = self.stats
         now = time.monotonic()
         t0, n0 = self._mark
@@ -147,7 +149,6 @@ class ControllerNode:
 
 
 def main(argv=None) -> int:
-    from sim_node.sim import run_node
     sys.exit(run_node("controller_node", ControllerNode, argv))
 
 

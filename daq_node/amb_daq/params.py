@@ -1,7 +1,7 @@
 """The DAQ's instrument parameters: the `daq:` section of a YAML file, units in the key names.
 
 ``load_instruments()`` reads the ``daq:`` section of the bench's one parameter file
-(``amb_plant/params/paper.yaml``, or a file of the user's with the same layout), applies dotted
+(``amb_params/paper.yaml``, or a file of the user's with the same layout), applies dotted
 overrides (``{"daq.ni9215.sample_rate_hz": 100000}``), checks every value against its accepted
 range and converts it to SI once. A refused value raises :class:`InstrumentParameterError` whose
 message names the key, the value and the accepted range, e.g.::
@@ -19,7 +19,7 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 
-from amb_plant.params import DEFAULT_PARAMETERS_FILE, ParameterError, Section, read_parameter_tree
+from amb_params import DEFAULT_PARAMETERS_FILE, ParameterError, Section, read_parameter_tree
 
 #: The instruments live in the `daq:` section of the bench's one parameter file.
 DEFAULT_INSTRUMENTS_FILE = DEFAULT_PARAMETERS_FILE

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from amb_params import ParameterError, load_parameters
+
 from .metrics import drop_summary, max_temperature_rise
-from .params import ParameterError, load_parameters
 
 SUMMARY_KEYS = (
     "cb", "seed", "simulated_s", "peak_contact_force_left_N", "peak_journal_radius_left_m",

@@ -13,24 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains, PowerRelay
+from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
 
-from .elements.amb import MagneticBearing
 from .model import layout as L
 from .model.plant import Plant, Recorder
 from .sensors import EddyCurrentProbes
 from .truth import truth_rows
-
-
-def static_control_current(params) -> np.ndarray:
-    """Control currents (A, x1 y1 x2 y2) that carry the rotor's weight at the centred position.
-
-    Each AMB carries half the weight: k_i i_c = m_r g / 2 per axis (eq. 2 with x = 0).
-    """
-    ki = MagneticBearing.from_params(params).k_i
-    m = params.rotor.mass
-    gx, gy = params.gravity.gx, params.gravity.gy
-    return np.array([m * gx / 2, m * gy / 2, m * gx / 2, m * gy / 2]) / ki
 
 
 class EmbeddedController:

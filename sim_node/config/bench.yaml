@@ -1,12 +1,12 @@
 # The bench's one ROS parameters file: the three nodes, the paper's defaults.
 # Physics (rotor, AMB, catcher bearings, probe chain, controller gains) comes from
-# amb_plant/params/paper.yaml, the single source of the paper's numbers: the nodes take their
+# amb_common/amb_params/paper.yaml, the single source of the paper's numbers: the nodes take their
 # defaults from it, and this file does not repeat them (tests/ros/test_params.py checks that). Every key is declared by its node with a descriptor (type, range, unit):
 # a bad value stops the node with one line naming the parameter, the value and the range.
 /**:
   ros__parameters:
     use_sim_time: true            # sim_node publishes /clock; everyone follows it
-    physics_file: ""              # "" = amb_plant/params/paper.yaml (the paper)
+    physics_file: ""              # "" = amb_params/paper.yaml (the paper)
     physics_overrides: [""]       # e.g. ["contact.mu_dynamic=0.05"]; [""] = none
     # sample_rate_hz: control sample rate of plant and controller; unset = paper.yaml
     # controller.sample_rate_hz (justified there against tau_d = 70 us). Set it here for both nodes.

@@ -23,16 +23,15 @@ from __future__ import annotations
 import array
 import json
 import math
-import signal
 import sys
-import threading
 import time
 
 import numpy as np
 
+from amb_ros.runner import EXIT_OK, run_node
+
 ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
 
-EXIT_OK, EXIT_STARTUP, EXIT_TIMEOUT, EXIT_PLANT = 0, 2, 3, 4
 _ONES = [1.0, 1.0, 1.0, 1.0]
 
 #: ``truth/loop`` (resolved /amb/truth/loop): the control loop as the plant saw it, one row per
@@ -48,7 +47,7 @@ LOOP_COLUMNS = ("t", "k", "v_x1", "v_y1", "v_x2", "v_y2", "i_x1", "i_y1", "i_x2"
 
 
 def sim_specs(params):
-    from .rosparams import Spec, physics_specs
+    from amb_ros.rosparams import Spec, physics_specs
 
     c = params.controller
     return physics_specs() + [
@@ -138,8 +137,8 @@ class SimNode:
         from amb_plant.sensors import EddyCurrentProbes
         from amb_plant.truth import TRUTH_COLUMNS, COLUMN
         from amb_plant.integrate import stepper as S
-        from . import lockstep as LS
-        from .rosparams import declare, install_set_callback, load_physics, physics_specs
+        from amb_ros import lockstep as LS
+        from amb_ros.rosparams import declare, install_set_callback, load_physics, physics_specs
 
         self.node = node
         self.log = node.get_logger()
@@ -168,7 +167,7 @@ class SimNode:
         try:
             self.plant = Plant(params, self.catcher, seed=int(v["seed"]))
         except ValueError as exc:
-            from .rosparams import StartupError
+            from amb_ros.rosparams import StartupError
             raise StartupError(f"plant: {exc}") from None
         self.plant.set_spin_speed(params.rotor.spin_speed)
         # the same start as amb_plant.scenario.prepare_levitated: centred, spinning, random phase
@@ -196,7 +195,7 @@ class SimNode:
         self.sensor_pub = self.inbox = None
         self.controller = None
         if self.embedded:
-            from .controller_ros import ControllerServices
+            from controller_node.controller_ros import ControllerServices
             self.controller = ControllerServices(node, params, sample_rate=self.rate,
                                                  callback_group=ReentrantCallbackGroup())
         else:
@@ -434,7 +433,7 @@ class SimNode:
         self.clock_pub.publish(msg)
 
     def publish_diagnostics(self):
-        from . import diagnostics as D
+        from amb_ros import diagnostics as D
         st = self.stats
         now = time.monotonic()
         t0, n0 = self._rate_mark
@@ -688,79 +687,6 @@ class SimNode:
         delay = target - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-
-
-def run_node(node_name: str, factory, argv=None) -> int:
-    """Shared main(): init rclpy, build the node, spin services in a thread, run, exit cleanly.
-
-    ``factory(node)`` returns an object with ``run() -> int`` (blocking) and ``stop_requested``.
-    Bad parameters: one line on stderr, exit code 2.
-    """
-    import rclpy
-    from rclpy.executors import MultiThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
-    from .lockstep import NAMESPACE as LS_NAMESPACE
-    from .rosparams import StartupError
-
-    args = sys.argv if argv is None else argv
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    app = None
-    code = EXIT_OK
-
-    stop = {"requested": False}
-
-    def on_signal(signum, frame):
-        # never raise here: an exception in the middle of rclpy/DDS calls aborts the process
-        stop["requested"] = True
-        if app is not None:
-            app.stop_requested = True
-            inbox = getattr(app, "inbox", None)
-            if inbox is not None:
-                inbox.stopped = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    executor = None
-    spinner = None
-    try:
-        node = Node(node_name, namespace=LS_NAMESPACE)
-        try:
-            app = factory(node)
-        except StartupError as exc:
-            print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
-            return EXIT_STARTUP
-        if stop["requested"]:
-            return EXIT_OK
-        app.stop_requested = app.stop_requested or stop["requested"]
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        spinner = threading.Thread(target=executor.spin, name="executor", daemon=True)
-        spinner.start()
-        code = app.run()
-    except KeyboardInterrupt:
-        code = EXIT_OK
-    except TimeoutError as exc:
-        print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
-        code = EXIT_TIMEOUT
-    except RuntimeError as exc:
-        print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
-        code = EXIT_PLANT
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=2.0)
-        if spinner is not None:
-            spinner.join(timeout=2.0)
-        inbox = getattr(app, "inbox", None)
-        if inbox is not None:
-            inbox.close()
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
 
 
 def main(argv=None) -> int:

@@ -22,7 +22,7 @@ class _Watch:
     def __init__(self, obs):
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Float64MultiArray, String
-        from sim_node import lockstep as LS
+        from amb_ros import lockstep as LS
         self.obs = obs
         self.loop: list[np.ndarray] = []
         self.states: list[dict] = []

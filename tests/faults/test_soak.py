@@ -89,7 +89,7 @@ class _LoopBatches:
 
     def __init__(self, obs):
         from std_msgs.msg import Float64MultiArray
-        from sim_node import lockstep as LS
+        from amb_ros import lockstep as LS
         self.obs = obs
         self.batches: list[np.ndarray] = []
         obs.node.create_subscription(Float64MultiArray, "/amb/truth/loop", self._on, LS.TRUTH_QOS)

@@ -75,7 +75,7 @@ class Observer:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, String
 
-        from sim_node import lockstep as LS
+        from amb_ros import lockstep as LS
 
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain.id)

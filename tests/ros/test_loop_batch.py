@@ -20,7 +20,7 @@ class _LoopReader:
 
     def __init__(self, obs):
         from std_msgs.msg import Float64MultiArray
-        from sim_node import lockstep as LS
+        from amb_ros import lockstep as LS
         self.obs = obs
         self.batches, self.labels, self.sensor, self.command = [], [], [], []
         obs.node.create_subscription(Float64MultiArray, "truth/loop", self._on_batch, LS.TRUTH_QOS)

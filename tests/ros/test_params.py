@@ -16,7 +16,7 @@ from _graph import STARTUP_S
 
 def test_bench_file_takes_the_paper_values_from_the_one_parameter_file(params):
     """The ROS parameters file does not repeat paper.yaml's numbers; the nodes default to them."""
-    from sim_node.controller_ros import controller_specs
+    from controller_node.controller_ros import controller_specs
     tree = yaml.safe_load(default_params_file().read_text())
     ctrl = tree["/**/controller_node"]["ros__parameters"]
     physics = {"kp", "ki_per_s", "kd_s", "tau_d_s", "amplifier_gain_A_per_V", "setpoint_V", "current_limit_A",
@@ -116,7 +116,7 @@ def test_run_time_changes_are_checked(observer, start_bench):
 
     from rcl_interfaces.msg import ParameterType
     from rcl_interfaces.srv import DescribeParameters
-    from sim_node.controller_ros import controller_specs
+    from controller_node.controller_ros import controller_specs
     from amb_plant import load_parameters
     names = [s.name for s in controller_specs(load_parameters())]
     descs = _call(cl["describe_parameters"], DescribeParameters.Request(names=names)).descriptors

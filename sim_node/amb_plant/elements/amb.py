@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from amb_params.magnet import current_gain, displacement_stiffness
+
 
 @dataclass(frozen=True)
 class MagneticBearing:
@@ -39,12 +41,12 @@ class MagneticBearing:
     @property
     def k_x(self) -> float:
         """Displacement (negative) stiffness k_x = mu0 A N^2 I0^2 / x0^3 (N/m), eq. 2."""
-        return self.mu0 * self.pole_area * self.turns ** 2 * self.bias_current ** 2 / self.air_gap ** 3
+        return displacement_stiffness(self)
 
     @property
     def k_i(self) -> float:
         """Current stiffness k_i = mu0 A N^2 I0 / x0^2 (N/A), eq. 2."""
-        return self.mu0 * self.pole_area * self.turns ** 2 * self.bias_current / self.air_gap ** 2
+        return current_gain(self)
 
     @property
     def bias_flux_density(self) -> float:

@@ -161,7 +161,7 @@ class Plant:
 
     Parameters
     ----------
-    params : :class:`amb_plant.params.Parameters`
+    params : :class:`amb_params.Parameters`
     catcher : 'ddcb' (double-decker) or 'sdcb' (single-decker)
     seed : seeds the unknowns of the paper, the initial cage angles (uniform in a ball pitch)
     rtol : relative tolerance (default ``params.simulation.rtol``); atol = rtol * state scale

@@ -1,7 +1,8 @@
 """The AMB controller of the paper as a plain library (no ROS): one implementation, two placements.
 
-``controller_node`` wraps it as the hardware-in-the-loop ROS node; ``amb-drop`` and the plant's
-embedded mode call the very same objects in-process (the gz_ros2_control pattern).
+``controller_node`` (this library's package) wraps it as the hardware-in-the-loop ROS node;
+``amb-drop`` and the plant's embedded mode call the very same objects in-process (the
+gz_ros2_control pattern). It needs the parameters (``amb_params``) and nothing of the plant.
 
 Signal chain per axis (eq. 1): probe voltage v_s -> v_c = setpoint - v_s -> discrete PID
 G_c -> amplifier G_a with saturation -> control current i_c (A). The power relay (the zeta
@@ -9,6 +10,7 @@ switches of eq. 6) cuts the amplifier: by default at the first sample after the 
 centre passes the lowest point of its orbit, as in the paper.
 """
 from .pid import DiscretePid, PidGains
+from .preload import static_control_current
 from .relay import PowerRelay, lowest_point_projection
 
-__all__ = ["DiscretePid", "PidGains", "PowerRelay", "lowest_point_projection"]
+__all__ = ["DiscretePid", "PidGains", "PowerRelay", "lowest_point_projection", "static_control_current"]

@@ -17,8 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains, PowerRelay
-from amb_plant.scenario import static_control_current
+from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
 
 
 @dataclass

@@ -2,7 +2,7 @@
 #
 # Source: Zhu, Jin, Xu, "Dynamic Responses of Rotor Drops onto Double-decker Catcher Bearing"
 # (NUAA), Table 1 (AMB), Table 2 (rotor and DDCB) and the text of sections 2-4.
-# Units are in the key names, exactly as the paper prints them; amb_plant.params converts every
+# Units are in the key names, exactly as the paper prints them; amb_params converts every
 # value to SI once, at load. Entries marked ASSUMPTION are not in the paper: each is named here,
 # with the reason for its default, and is a row of the sensitivity table (docs/REPORT, MODEL.md 9).
 

@@ -1,4 +1,4 @@
-"""ROS face of :class:`~sim_node.controller_core.ControllerCore`, shared by both placements.
+"""ROS face of :class:`~controller_node.controller_core.ControllerCore`, shared by both placements.
 
 Declares the controller's parameters (gains changeable at run time, structural ones read-only)
 and serves ``fail`` and ``restore`` (std_srvs/srv/Trigger, relative to the node's namespace).
@@ -14,10 +14,10 @@ from dataclasses import replace
 from std_srvs.srv import Trigger
 
 from amb_control import PidGains
+from amb_ros.lockstep import FAIL_SERVICE, RESTORE_SERVICE
+from amb_ros.rosparams import Spec, StartupError, declare, install_set_callback
 
 from .controller_core import ControllerCore, LevitationCriteria
-from .lockstep import FAIL_SERVICE, RESTORE_SERVICE
-from .rosparams import Spec, StartupError, declare, install_set_callback
 
 #: ROS parameter -> PidGains field
 GAIN_FIELDS = {

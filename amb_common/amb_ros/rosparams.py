@@ -19,6 +19,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
+from amb_params import ParameterError, load_parameters
+
 _TYPES = {
     float: ParameterType.PARAMETER_DOUBLE,
     int: ParameterType.PARAMETER_INTEGER,
@@ -193,8 +195,6 @@ def physics_overrides(entries: list[str]) -> dict:
 
 def load_physics(values: dict):
     """The physics parameters named by a node's ``physics_file``/``physics_overrides``."""
-    from amb_plant import ParameterError, load_parameters
-
     try:
         return load_parameters(values.get("physics_file") or None,
                                physics_overrides(values.get("physics_overrides") or []))
@@ -205,8 +205,8 @@ def load_physics(values: dict):
 def physics_specs() -> list[Spec]:
     """The two parameters every bench node shares to read the same physics YAML."""
     return [
-        Spec("physics_file", str, "", "", "physics parameters YAML (amb_plant format); empty = the "
-             "paper's defaults (amb_plant/params/paper.yaml)", read_only=True),
+        Spec("physics_file", str, "", "", "physics parameters YAML (amb_params format); empty = the "
+             "paper's defaults (amb_params/paper.yaml)", read_only=True),
         Spec("physics_overrides", list, [], "", "overrides of the physics file, 'yaml.key=value' in "
              "the file's units, e.g. 'contact.mu_dynamic=0.05'", read_only=True),
     ]
