@@ -29,13 +29,20 @@ def test_colcon_build_then_test(tmp_path):
     log = ["--log-base", str(tmp_path / "log")]
     listed = subprocess.run([colcon, *log, "list", "--names-only"], cwd=WS, capture_output=True, text=True, env=env)
     assert listed.returncode == 0, listed.stderr
-    assert {"sim_node", "controller_node", "daq_node"} <= set(listed.stdout.split()), "symlinks in src/ followed"
+    assert {"amb_common", "sim_node", "controller_node", "daq_node"} <= set(listed.stdout.split()), \
+        "symlinks in src/ followed"
+    ordered = subprocess.run([colcon, *log, "list", "--names-only", "--topological-order"], cwd=WS,
+                             capture_output=True, text=True, env=env)
+    assert ordered.returncode == 0, ordered.stderr
+    assert ordered.stdout.split() == ["amb_common", "controller_node", "sim_node", "daq_node"], \
+        "colcon orders the packages by their package.xml dependencies (a DAG)"
     build = subprocess.run([colcon, *log, "build", *bases], cwd=WS, capture_output=True, text=True, env=env,
                            timeout=900)
     assert build.returncode == 0, build.stdout + build.stderr
     install = tmp_path / "install"
     for pkg, exe in (("sim_node", "sim_node"), ("sim_node", "amb-bench"), ("controller_node", "controller_node")):
         assert (install / pkg / "lib" / pkg / exe).exists(), f"ros2 run {pkg} {exe} finds it"
+    assert (install / "amb_common" / "share" / "ament_index" / "resource_index" / "packages" / "amb_common").exists()
     share = install / "sim_node" / "share" / "sim_node"
     assert (share / "config" / "bench.yaml").exists() and (share / "launch" / "bench.launch.py").exists()
     assert (share / "config" / "fastdds_localhost.xml").exists(), "the loopback-only transport profile is installed"
