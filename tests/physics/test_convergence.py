@@ -3,7 +3,18 @@
 The drop is chaotic (MODEL.md 9), so single runs are compared through ensemble medians over
 seeds: the smooth figures (spin-up times, speed ratio, heat energies, end speed) must move less
 than 2 %, the chaotic ones (peak force, peak radius, orbit angular range) less than 10 %.
+
+A median of four seeds is itself uncertain where the figure scatters from seed to seed: the
+smooth figures may also move by up to two standard errors of the difference of the two medians
+(standard error of a median 1.253 sigma / sqrt(n), sigma the seeds' spread). Measured on DDCB
+seeds 0-3: the rub heat at 0.2 s scatters by sigma ~2 % at every tolerance and its median goes
+0.0874 / 0.0858 / 0.0853 / 0.0872 J at rtol 1e-6 / 3e-7 / 1e-7 / 1e-8, i.e. it wanders by +-1.2 %
+without a trend; the 2 % floor alone would fail it by chance (2.5 % between 1e-6 and 1e-7), while a
+figure that really drifts with the tolerance still fails.
 """
+import math
+
+import numpy as np
 import pytest
 
 from amb_plant.cli import ensemble_statistics, run_ensemble
@@ -15,17 +26,26 @@ CHAOTIC = ("peak_contact_force_left_N", "peak_journal_radius_left_m", "orbit_ang
 
 
 @pytest.fixture(scope="module")
-def medians():
-    out = {}
-    for rtol in (1e-6, 1e-7):
-        runs = run_ensemble(None, {}, "ddcb", SEEDS, 0.5, rtol=rtol, progress=False)
-        out[rtol] = {k: v["median"] for k, v in ensemble_statistics(runs).items()}
-    return out
+def ensembles():
+    return {rtol: run_ensemble(None, {}, "ddcb", SEEDS, 0.5, rtol=rtol, progress=False) for rtol in (1e-6, 1e-7)}
+
+
+@pytest.fixture(scope="module")
+def medians(ensembles):
+    return {rtol: {k: v["median"] for k, v in ensemble_statistics(runs).items()} for rtol, runs in ensembles.items()}
+
+
+def _median_standard_error(values):
+    v = np.asarray(values, dtype=float)
+    return 1.253 * float(np.std(v, ddof=1)) / math.sqrt(len(v))
 
 
 @pytest.mark.parametrize("key", SMOOTH)
-def test_smooth_figures_converge(medians, key):
-    assert medians[1e-7][key] == pytest.approx(medians[1e-6][key], rel=0.02)
+def test_smooth_figures_converge(ensembles, medians, key):
+    a, b = medians[1e-6][key], medians[1e-7][key]
+    se = math.hypot(*(_median_standard_error([r[key] for r in ensembles[rtol]]) for rtol in (1e-6, 1e-7)))
+    allowed = max(0.02 * abs(a), 2.0 * se)
+    assert abs(b - a) <= allowed, f"{key}: median {a:.6g} -> {b:.6g}, allowed {allowed:.3g} (2 SE = {2 * se:.3g})"
 
 
 @pytest.mark.parametrize("key", CHAOTIC)
