@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 
 from amb_daq.live_view import DEFAULT_PORT, SERVICES, LiveView, LiveViewError, is_loopback, live_topics
 from daq_node.node import MSG_CLASSES
-from sim_node.lockstep import NotExecuted
+from amb_ros.lockstep import NotExecuted
 
 # name -> (default, type, description with unit, range or None, read_only)
 BRIDGE_PARAMETERS = {

@@ -8,7 +8,7 @@ layout format. Panels name only the topics a bag of the bench holds and the live
 (foxglove_bridge) serves, with the same ROS 2 types; the two user scripts (``scripts/*.ts``)
 turn the truth batches into journal orbits and the events into a list, in the app. The
 clearance circle's radius is a layout variable, ``clearance_um`` = R_b - R_r of
-amb_plant/params/paper.yaml (eq. 11 of the paper), so the file follows the one parameter file.
+amb_common/amb_params/paper.yaml (eq. 11 of the paper), so the file follows the one parameter file.
 """
 from __future__ import annotations
 
