@@ -390,7 +390,8 @@ def _listening(pid, port):
 def test_live_view_binds_loopback_and_refuses_another_address_unless_opened(domain):
     """The bridge alone (no bench): loopback by default; 0.0.0.0 refused with exit code 2 and a line
     naming the parameter, unless opened on purpose; amb-bench refuses --foxglove-address without
-    --foxglove; a call to a service nobody serves comes back as a failure naming it."""
+    --foxglove; a port in use ends it with exit code 2; a call to a service nobody serves comes back
+    as a failure naming it."""
     env = {**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1"}
     port = free_port()
     p = subprocess.run(BRIDGE + ["--ros-args", "-p", "address:=0.0.0.0", "-p", f"port:={port}"], env=env,
@@ -400,6 +401,13 @@ def test_live_view_binds_loopback_and_refuses_another_address_unless_opened(doma
     p = subprocess.run(BRINGUP + ["up", "--foxglove-address", "0.0.0.0"], env=env, capture_output=True,
                        text=True, timeout=STARTUP_S)
     assert p.returncode != 0 and "--foxglove-address needs --foxglove" in p.stderr
+    with socket.socket() as taken:                  # a port in use: exit 2, one line naming it
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        busy = taken.getsockname()[1]
+        p = subprocess.run(BRIDGE + ["--ros-args", "-p", f"port:={busy}"], env=env, capture_output=True, text=True,
+                           timeout=STARTUP_S)
+    assert p.returncode == 2 and f"parameter port = {busy} is refused: cannot listen on 127.0.0.1:{busy}" in p.stderr
 
     for extra, expected in (([], "127.0.0.1"), (["-p", "address:=0.0.0.0", "-p", "open_to_network:=true"],
                                                  "0.0.0.0")):
