@@ -33,6 +33,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from websockets.exceptions import InvalidStatus
 
 from _graph import STARTUP_S
+from test_launch_file import _evaluate as _evaluate_launch
+from test_launch_file import launch_api  # noqa: F401 - the launch API stand-ins (a fixture)
 
 ROOT = Path(__file__).resolve().parents[2]
 LAYOUT = ROOT / "docs" / "foxglove" / "bench_layout.json"
@@ -256,6 +258,21 @@ def test_layout_file_is_generated_from_the_parameters():
     assert {"/amb/truth/signals", "/amb/events", "/amb/truth/joint_states", "/amb/truth/contact_left",
             "/amb/truth/contact_right", "/daq/temperature/left_inner_race", "/diagnostics"} <= ros
     assert services == {"/amb/fail", "/amb/restore", "/daq/start_recording", "/daq/stop_recording"}
+
+
+def test_launch_file_starts_the_live_view_on_request(launch_api):
+    """foxglove:=true starts daq_node's foxglove_bridge with the port and address arguments; the
+    address argument is the on-purpose switch (open_to_network), its default loopback."""
+    items = _evaluate_launch().args[0]
+    args = {a.args[0]: a.kwargs["default_value"] for a in items if type(a).__name__ == "DeclareLaunchArgument"}
+    assert (args["foxglove"], args["foxglove_port"], args["foxglove_address"]) == ("false", "8765", "127.0.0.1")
+    node = next(i for i in items if type(i).__name__ == "Node" and i.kwargs["name"] == "foxglove_bridge")
+    assert (node.kwargs["package"], node.kwargs["executable"], node.kwargs["namespace"]) == (
+        "daq_node", "foxglove_bridge", "amb")
+    assert node.kwargs["condition"].args[0].args == ("foxglove",)
+    overrides = node.kwargs["parameters"][1]
+    assert overrides["port"].args == ("foxglove_port",) and overrides["address"].args == ("foxglove_address",)
+    assert overrides["open_to_network"] is True
 
 
 # ---- the bench ---------------------------------------------------------------------------------
