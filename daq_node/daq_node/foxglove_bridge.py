@@ -9,7 +9,8 @@ Foxglove WebSocket server (foxglove-sdk) with their ROS 2 schemas, thinned to a 
 (see that module for how). The subscriptions are not served by the executor: every
 ``poll_period_s`` (20 ms) the node takes whatever queued on all of them at once, so the process
 wakes ~50 times per wall second whatever the message rate (one executor callback per message
-woke it ~300 times and took the CPU from the lockstep loop at every wake-up). The app's service calls on ``/amb/fail``, ``/amb/restore``,
+woke it ~300 times and took the CPU from the lockstep loop at every wake-up); the executor only
+runs while a forwarded service call waits for its answer. The app's service calls on ``/amb/fail``, ``/amb/restore``,
 ``/daq/start_recording`` and ``/daq/stop_recording`` are forwarded to the ROS services of the
 same names and answered with their std_srvs/Trigger response.
 
@@ -30,7 +31,6 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
-from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -87,6 +87,7 @@ class FoxgloveBridge(Node):
         p = {n: self.get_parameter(n).value for n in BRIDGE_PARAMETERS}
         self.service_timeout_s = p["service_timeout_s"]
         self.clients_by_name = {name: self.create_client(Trigger, name) for name in SERVICES}
+        self.calls_lock = threading.Lock()
         try:
             self.view = LiveView(self._call_service, address=p["address"], port=p["port"],
                                  open_to_network=p["open_to_network"], max_rate_hz=p["max_rate_hz"],
@@ -101,7 +102,7 @@ class FoxgloveBridge(Node):
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True, callback_group=polled)
         self.poll_period_s = p["poll_period_s"]
         self.add_on_set_parameters_callback(self._on_set)
-        self.create_timer(0.1, self.view.tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.calls_in_flight = 0            # forwarded service calls waiting for their answer
         where = "OPEN to other machines" if not is_loopback(self.view.address) else "loopback only"
         self.get_logger().info(f"Foxglove live view on {self.view.url} ({where}): {len(self.view.channels)} topics, "
                                f"services {', '.join(SERVICES)}; thinned topics at most {p['max_rate_hz']:g} Hz, "
@@ -151,6 +152,7 @@ class FoxgloveBridge(Node):
             latest = taken[0]
         if latest is not None:
             self.view.on_clock(latest)
+        self.view.tick()
 
     def _call_service(self, name: str) -> bytes:
         """Call the ROS Trigger service ``name`` (from a foxglove-sdk worker thread) -> CDR response."""
@@ -158,11 +160,17 @@ class FoxgloveBridge(Node):
         if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
             raise RuntimeError(f"service {name} not available (waited {SERVICE_WAIT_S:g} s)")
         done = threading.Event()
-        future = client.call_async(Trigger.Request())
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.service_timeout_s):
-            future.cancel()
-            raise RuntimeError(f"service {name} did not answer within {self.service_timeout_s:g} s")
+        with self.calls_lock:
+            self.calls_in_flight += 1
+        try:
+            future = client.call_async(Trigger.Request())
+            future.add_done_callback(lambda _f: done.set())
+            if not done.wait(self.service_timeout_s):
+                future.cancel()
+                raise RuntimeError(f"service {name} did not answer within {self.service_timeout_s:g} s")
+        finally:
+            with self.calls_lock:
+                self.calls_in_flight -= 1
         response = future.result()
         self.get_logger().info(f"{name} called from Foxglove: success={response.success}, {response.message}")
         return serialize_message(response)
@@ -188,8 +196,11 @@ def main(args=None) -> int:
     try:
         next_poll = time.monotonic()
         while stop["signal"] is None:
-            # the executor serves the service clients and the timer; the topics are polled
-            executor.spin_once(timeout_sec=max(next_poll - time.monotonic(), 0.0))
+            wait = max(next_poll - time.monotonic(), 0.0)
+            if node.calls_in_flight:
+                executor.spin_once(timeout_sec=wait)    # the answers of forwarded service calls
+            else:
+                time.sleep(wait)                         # the topics are polled, not spun
             if time.monotonic() >= next_poll:
                 node.poll()
                 next_poll = max(next_poll + node.poll_period_s, time.monotonic())
