@@ -34,16 +34,6 @@ from amb_plant.truth import COLUMN
 SIGMA = 5.670374419e-8  # W/(m^2 K^4), Stefan-Boltzmann (only ratios are used)
 KELVIN = 273.15
 
-#: The documented channel map: board -> (channel names ai0..ai3). Names say what is wired there.
-CHANNEL_MAP: dict[str, tuple[str, str, str, str]] = {
-    "mod1": ("probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage"),
-    "mod2": ("stripe_rotor_voltage", "stripe_left_inner_race_voltage",
-             "stripe_left_intermediate_race_voltage", "ir_left_inner_race_voltage"),
-    "mod3": ("stripe_right_inner_race_voltage", "stripe_right_intermediate_race_voltage",
-             "ir_right_inner_race_voltage", "spare_voltage"),
-}
-BOARDS = tuple(CHANNEL_MAP)
-
 #: Speed channels (JointState names) and the truth angle column each stripe sensor reads.
 SPEED_NAMES = ("rotor", "left_inner_race", "left_intermediate_race", "right_inner_race",
                "right_intermediate_race")
@@ -56,6 +46,38 @@ SPEED_ANGLE_COLUMN = {
 }
 TEMPERATURE_NAMES = ("left_inner_race", "right_inner_race")
 DISPLACEMENT_COLUMNS = ("t", "x1", "y1", "x2", "y2")
+PROBE_AXES = ("x1", "y1", "x2", "y2")
+
+
+def probe_channel(axis: str) -> str:
+    """Channel name of the eddy-current probe of axis x1, y1, x2 or y2."""
+    return f"probe_{axis}_voltage"
+
+
+def stripe_channel(part: str) -> str:
+    """Channel name of the stripe sensor over ``part`` (a SPEED_NAMES entry)."""
+    return f"stripe_{part}_voltage"
+
+
+def ir_channel(part: str) -> str:
+    """Channel name of the IR thermometer's analog output on ``part`` (a TEMPERATURE_NAMES entry)."""
+    return f"ir_{part}_voltage"
+
+
+SPARE_CHANNEL = "spare_voltage"
+
+#: The documented channel map: board -> (channel names ai0..ai3). Names say what is wired there;
+#: the front end fills every column from the signal of that name (nothing relies on the order).
+CHANNEL_MAP: dict[str, tuple[str, str, str, str]] = {
+    "mod1": tuple(probe_channel(a) for a in PROBE_AXES),
+    "mod2": (stripe_channel("rotor"), stripe_channel("left_inner_race"),
+             stripe_channel("left_intermediate_race"), ir_channel("left_inner_race")),
+    "mod3": (stripe_channel("right_inner_race"), stripe_channel("right_intermediate_race"),
+             ir_channel("right_inner_race"), SPARE_CHANNEL),
+}
+BOARDS = tuple(CHANNEL_MAP)
+#: Every channel in board order (mod1 ai0 .. mod3 ai3), the column order of the ADC's input.
+CHANNELS = tuple(name for board in BOARDS for name in CHANNEL_MAP[board])
 
 
 def frame_label(board: str) -> str:
@@ -378,26 +400,28 @@ class DaqFrontEnd:
         probes_v = sig[:, 0:4]
         angles = sig[:, 4:9]
         temps = sig[:, 9:11]
-        analog = np.empty((t.size, 12))
-        analog[:, 0:4] = probes_v
+        # the analog signal of every instrument, by channel name
+        analog = {probe_channel(a): probes_v[:, j] for j, a in enumerate(PROBE_AXES)}
         for j, name in enumerate(SPEED_NAMES):
-            analog[:, 4 + j] = self.stripes[name].voltage(angles[:, j])
+            analog[stripe_channel(name)] = self.stripes[name].voltage(angles[:, j])
         ir_times, ir_read = [], []
         for j, name in enumerate(TEMPERATURE_NAMES):
             v, ut, ur = self.ir[name].feed(t, temps[:, j], self.dt)
-            analog[:, 9 + j] = v
+            analog[ir_channel(name)] = v
             ir_times.append(ut)
             ir_read.append(ur)
-        analog[:, 11] = 0.0
-        q = self.adc.sample(analog)
-        # engineering units from the sampled volts
+        analog[SPARE_CHANNEL] = np.zeros(t.size)
+        # the boards sample the channels of the map; q holds them in CHANNELS order
+        q = self.adc.sample(np.column_stack([analog[name] for name in CHANNELS]))
+        sampled = {name: q[:, i] for i, name in enumerate(CHANNELS)}
+        # engineering units from the sampled volts, each picked by its channel name
         disp = np.empty((t.size, 5))
         disp[:, 0] = t
-        disp[:, 1:] = self.probe.displacement(q[:, 0:4])
+        disp[:, 1:] = self.probe.displacement(np.column_stack([sampled[probe_channel(a)] for a in PROBE_AXES]))
         out.displacement = disp
         sp_t, sp = None, []
-        for j, name in enumerate(SPEED_NAMES):
-            ut, w = self.speed[name].feed(t, q[:, 4 + j])
+        for name in SPEED_NAMES:
+            ut, w = self.speed[name].feed(t, sampled[stripe_channel(name)])
             sp_t = ut
             sp.append(w)
         out.speed_times = sp_t
@@ -408,11 +432,11 @@ class DaqFrontEnd:
             idx = np.searchsorted(t, ir_times[0] - 1e-12)
             idx = np.clip(idx, 0, t.size - 1)
             out.temperatures = np.column_stack([
-                self.ir[name].temperature_from_volts(q[idx, 9 + j]) for j, name in enumerate(TEMPERATURE_NAMES)])
+                self.ir[name].temperature_from_volts(sampled[ir_channel(name)][idx]) for name in TEMPERATURE_NAMES])
         else:
             out.temperatures = np.zeros((0, 2))
         # raw frames per frame_period
-        frames = {b: np.column_stack((t, q[:, 4 * i:4 * i + 4])) for i, b in enumerate(BOARDS)}
+        frames = {b: np.column_stack([t] + [sampled[name] for name in CHANNEL_MAP[b]]) for b in BOARDS}
         for b in BOARDS:
             self._pending[b].append(frames[b])
         self._pending_n += t.size

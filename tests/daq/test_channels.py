@@ -1,0 +1,243 @@
+"""Every raw NI-9215 channel of a real bag carries what its label says, and the DAQ's engineering
+topics (/daq/speed, /daq/temperature/*) carry the part their name says.
+
+The bag is written by the DAQ session from a real drop (amb_plant.scenario) and read back with
+rosbags' AnyReader (a reader we did not write); each channel is found by its label in the frame's
+dim[1] label and checked against the plant's truth by another route than the DAQ's code:
+
+- probe channels: eq. 1, v_s = (0.5 x0 + x) G_s with x0 = 0.25 mm, G_s = 20 V/mm (paper section 2),
+  of the displacement at the probe plane z = -/+ l_s obtained from the truth's journal centres at
+  the CB planes z = -/+ l_b by the rigid-rotor relation (linear in z);
+- stripe channels: the rising edges of the sampled pulse (threshold half the pulse height) give
+  the mean speed over a stretch, which must equal the truth angle travelled by that part divided by
+  the time between the edges;
+- IR channels: the analog output mapped back to degC equals the truth temperature of that race;
+- spare channels read 0 V.
+
+Instruments for this test: IR thermometers without lag and resolution, updating at 10 kHz, so the
+channel follows its race's temperature to a few mK and the left and right races (which heat
+differently) cannot be confused within the tolerance; everything else is the default.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from amb_daq.offline import record_drop
+from amb_daq.params import load_instruments
+
+SHARP_IR = {"ir_thermometer.time_constant_ms": 0.0, "ir_thermometer.resolution_C": 0.0,
+            "ir_thermometer.update_rate_hz": 10000.0}
+PARTS = ("rotor", "left_inner_race", "left_intermediate_race", "right_inner_race", "right_intermediate_race")
+
+
+def _read_bag(bag):
+    raw, speed, temps, truth, cols = {}, [], {}, [], None
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        for conn, _t, data in r.messages():
+            if conn.topic.startswith("/daq/raw/"):
+                m = r.deserialize(data, conn.msgtype)
+                labels = m.layout.dim[1].label.split(",")
+                rows = np.asarray(m.data).reshape(int(m.layout.dim[0].size), len(labels))
+                raw.setdefault(conn.topic.rsplit("/", 1)[1], (labels, []))[1].append(rows)
+            elif conn.topic == "/daq/speed":
+                m = r.deserialize(data, conn.msgtype)
+                speed.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, list(m.name),
+                              np.asarray(m.velocity)))
+            elif conn.topic.startswith("/daq/temperature/"):
+                m = r.deserialize(data, conn.msgtype)
+                temps.setdefault(conn.topic.rsplit("/", 1)[1], []).append(
+                    (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.temperature))
+            elif conn.topic == "/amb/truth/signals":
+                m = r.deserialize(data, conn.msgtype)
+                cols = m.layout.dim[1].label.split(",")
+                truth.append(np.asarray(m.data).reshape(int(m.layout.dim[0].size), len(cols)))
+    custom = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"]["custom_data"]
+    tr = np.vstack(truth)
+    channels = {}
+    for board, (labels, parts) in raw.items():
+        rows = np.vstack(parts)
+        for j, name in enumerate(labels[1:], start=1):
+            channels[name] = (board, j - 1, rows[:, 0], rows[:, j])
+    return {"channels": channels, "labels": {b: v[0] for b, v in raw.items()},
+            "truth": {c: tr[:, i] for i, c in enumerate(cols)}, "speed": speed,
+            "temps": {k: np.array(v) for k, v in temps.items()}, "custom": custom}
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory, ddcb_drop):
+    inst = load_instruments(overrides=SHARP_IR)
+    return _read_bag(record_drop(ddcb_drop, tmp_path_factory.mktemp("channels"), instruments=inst)), inst
+
+
+def _rising_edges(t, v, threshold):
+    hi = v >= threshold
+    return t[1:][hi[1:] & ~hi[:-1]]
+
+
+def _edge_speeds(edges, pitch, stretch=0.01):
+    """(first edge, last edge, mean speed) per stretch of ~``stretch`` s holding >= 3 edges."""
+    out = []
+    start = 0
+    while start < edges.size - 2:
+        stop = int(np.searchsorted(edges, edges[start] + stretch))
+        stop = max(stop, start + 3)
+        e = edges[start:stop]
+        if e.size >= 3:
+            out.append((e[0], e[-1], pitch * (e.size - 1) / (e[-1] - e[0])))
+        start = stop - 1
+    return out
+
+
+def _truth_mean_speed(truth, part, t0, t1):
+    angle = truth[f"{part}_angle"]
+    t = truth["t"]
+    return (np.interp(t1, t, angle) - np.interp(t0, t, angle)) / (t1 - t0)
+
+
+def test_channel_map_of_the_bag_is_the_frames_labels(bag):
+    """custom_data.channel_map names, board by board, the columns the frames carry."""
+    data, _ = bag
+    recorded = json.loads(data["custom"]["channel_map"])
+    assert set(recorded) == set(data["labels"])
+    for board, labels in data["labels"].items():
+        assert labels[0] == "t" and labels[1:] == list(recorded[board])
+
+
+def test_probe_channels_hold_eq1_of_the_truth_displacement(bag, params):
+    """Tolerance: half an NI-9215 LSB (20 V / 2^16 / 2 = 0.15 mV) plus 1 uV of rounding; the DAQ
+    samples at the truth grid's instants (both 100 kHz), so no interpolation error enters."""
+    data, inst = bag
+    tr = data["truth"]
+    ls, lb = params.rotor.sensor_offset, params.rotor.cb_offset
+    gain, x0 = 20.0e3, 0.25e-3                      # V/m, m: the paper's G_s and x_0
+    for plane, z in (("1", -ls), ("2", ls)):
+        for axis in ("x", "y"):
+            left, right = tr[f"left_journal_{axis}"], tr[f"right_journal_{axis}"]
+            disp = 0.5 * (left + right) + (right - left) / (2 * lb) * z
+            name = f"probe_{axis}{plane}_voltage"
+            _, _, t, v = data["channels"][name]
+            expected = (0.5 * x0 + np.interp(t, tr["t"], disp)) * gain
+            lsb = 2 * inst.ni9215.range / 2 ** inst.ni9215.resolution
+            assert np.max(np.abs(v - expected)) <= lsb / 2 + 1e-6, name
+
+
+@pytest.mark.parametrize("part", PARTS)
+def test_stripe_channel_edges_give_the_speed_of_its_part(bag, part):
+    """Each rising edge is seen at the first sample after it (late by [0, 1/fs)), so over a
+    stretch of duration T between first and last edge the edge speed and the truth's mean speed
+    (angle travelled / T at the detected edge times) differ by at most 2 w / (fs T), the angle
+    the part turns in one sample at each end. The other parts' speeds must miss this bound on
+    some stretch (the check tells the channels apart)."""
+    data, inst = bag
+    st = inst.stripe_sensors
+    n = st.stripes_rotor if part == "rotor" else (
+        st.stripes_inner_race if "inner" in part else st.stripes_intermediate_race)
+    _, _, t, v = data["channels"][f"stripe_{part}_voltage"]
+    assert set(np.unique(v)) <= {0.0, st.pulse_high}, "a stripe channel holds 0 / high V pulses"
+    edges = _rising_edges(t, v, 0.5 * st.pulse_high)
+    tr = data["truth"]
+    travelled = tr[f"{part}_angle"][-1] - tr[f"{part}_angle"][0]
+    assert abs(edges.size - travelled * n / (2 * math.pi)) <= 2
+    fs = inst.ni9215.sample_rate
+    stretches = _edge_speeds(edges, 2 * math.pi / n)
+    if part.endswith("intermediate_race") or part == "rotor" or part.endswith("inner_race"):
+        assert stretches or travelled < 4 * math.pi / n
+    for t0, t1, w in stretches:
+        w_true = _truth_mean_speed(tr, part, t0, t1)
+        assert abs(w - w_true) <= 2 * abs(w_true) / (fs * (t1 - t0)) + 1e-9, (part, t0)
+    others = [p for p in PARTS if p != part]
+    for other in others:
+        assert any(abs(w - _truth_mean_speed(tr, other, t0, t1)) > 2 * abs(w) / (fs * (t1 - t0)) + 1e-9
+                   for t0, t1, w in stretches), f"{part} and {other} cannot be told apart"
+
+
+def _held_at_updates(t, truth_t, temperature, update_rate):
+    """The race temperature at the last reading update at or before each t (updates at
+    m / update_rate, held in between), as the instrument's output holds it."""
+    t_update = np.floor(np.asarray(t) * update_rate + 1e-6) / update_rate
+    return np.interp(t_update, truth_t, temperature)
+
+
+def _lsb_in_degc(inst):
+    ir = inst.ir_thermometer
+    return 2 * inst.ni9215.range / 2 ** inst.ni9215.resolution / 10.0 * (ir.output_high - ir.output_low)
+
+
+@pytest.mark.parametrize("cb", ("left", "right"))
+def test_ir_channel_volts_give_the_temperature_of_its_race(bag, cb):
+    """Output 0-10 V over [output_low, output_high] degC; with no lag and resolution the channel
+    holds the race temperature of the last 10 kHz update to within half an ADC LSB (0.15 mV =
+    1.5 mK over 0-100 degC). The other race's temperature must miss that (left and right heat
+    differently by a few mK here), so a swapped label fails."""
+    data, inst = bag
+    ir = inst.ir_thermometer
+    _, _, t, v = data["channels"][f"ir_{cb}_inner_race_voltage"]
+    reading = ir.output_low + v / 10.0 * (ir.output_high - ir.output_low)
+    tr = data["truth"]
+    tol = _lsb_in_degc(inst) / 2 + 1e-9
+    expected = _held_at_updates(t, tr["t"], tr[f"{cb}_inner_race_temperature"], ir.update_rate)
+    assert np.max(np.abs(reading - expected)) <= tol
+    other = "right" if cb == "left" else "left"
+    wrong = _held_at_updates(t, tr["t"], tr[f"{other}_inner_race_temperature"], ir.update_rate)
+    assert np.max(np.abs(reading - wrong)) > 2 * tol
+
+
+def test_spare_channels_read_zero(bag):
+    data, _ = bag
+    spares = [n for n in data["channels"] if n.startswith("spare")]
+    assert spares
+    for name in spares:
+        assert np.all(data["channels"][name][3] == 0.0), name
+
+
+def test_speed_topic_names_carry_the_speed_of_that_part(bag):
+    """/daq/speed at t_u is the edge count over the last 5 ms: it must match the truth's mean
+    speed of the named part over [t_u - 5 ms, t_u] to within what the window's ends leave open:
+    the counted edges span between W - 2 pitch times and W, so a part accelerating at alpha can
+    differ by up to |alpha| x 2 pitch times plus the quantisation 2 w / (fs (W - 2 pitch))."""
+    data, inst = bag
+    st = inst.stripe_sensors
+    tr = data["truth"]
+    names = data["speed"][0][1]
+    assert sorted(names) == sorted(PARTS)
+    fs = inst.ni9215.sample_rate
+    checked = 0
+    for t_u, nm, vel in data["speed"]:
+        assert nm == names
+        for part, w in zip(nm, vel):
+            n = st.stripes_rotor if part == "rotor" else (
+                st.stripes_inner_race if "inner" in part else st.stripes_intermediate_race)
+            w_true = _truth_mean_speed(tr, part, t_u - st.window, t_u)
+            pitch_time = 2 * math.pi / n / max(abs(w_true), 1e-9)
+            if 3 * pitch_time > st.window or t_u - st.window < tr["t"][0]:
+                continue            # fewer than three edges in the window: the fallbacks apply
+            sl = (tr["t"] >= t_u - st.window - 2 * pitch_time) & (tr["t"] <= t_u)
+            alpha = np.max(np.abs(np.gradient(tr[f"{part}_speed"][sl], tr["t"][sl])))
+            tol = alpha * 2 * pitch_time + 2 * abs(w_true) / (fs * (st.window - 2 * pitch_time))
+            assert abs(abs(w) - abs(w_true)) <= tol + 1e-6, (part, t_u)
+            checked += 1
+    assert checked > 500
+
+
+@pytest.mark.parametrize("cb", ("left", "right"))
+def test_temperature_topic_of_a_race_carries_its_temperature(bag, cb):
+    """A reading published at update t_u is that race's temperature at t_u, through the sampled
+    analog output: within half an ADC LSB in degC; the other race misses it."""
+    data, inst = bag
+    tr = data["truth"]
+    series = data["temps"][f"{cb}_inner_race"]
+    tol = _lsb_in_degc(inst) / 2 + 1e-9
+    expected = np.interp(series[:, 0], tr["t"], tr[f"{cb}_inner_race_temperature"])
+    assert np.max(np.abs(series[:, 1] - expected)) <= tol
+    other = "right" if cb == "left" else "left"
+    wrong = np.interp(series[:, 0], tr["t"], tr[f"{other}_inner_race_temperature"])
+    assert np.max(np.abs(series[:, 1] - wrong)) > 2 * tol
