@@ -1,24 +1,47 @@
 """The rig's instruments as small models, and the DAQ front end that samples them (ROS-free).
 
-Signal path, as on the rig (paper section 4 and 10): every instrument is an analog voltage on
-one of twelve NI-9215 channels (three boards x four simultaneously sampled channels, +-10 V,
-16 bit); the DAQ software turns the sampled volts into engineering units.
+Signal path. The paper (section 4, Fig. 10) measures the rotor displacement with eddy-current
+probes, the rotor speed with a fibre sensor over black and white stripes on the shaft and "the
+rotating speeds of the inner and intermediate races" with two more fibre sensors, and the
+inner-race temperature with an infrared thermometer; three NI-9215 boards (four simultaneously
+sampled channels each, +-10 V, 16 bit) "collect all the sensor signals except the temperature
+signals". The emulation differs in two named assumptions of the ``daq:`` parameters (each with
+the paper's choice as the other value):
+
+- ``stripe_sensors.on_both_catcher_bearings`` (default true): five stripe sensors - the rotor
+  and the inner and intermediate race of both catcher bearings; false: the paper's three
+  (rotor, left inner race, left intermediate race);
+- ``ir_thermometer.through_ni9215`` (default true): the IR thermometers' analog outputs
+  (0-10 V) are NI-9215 channels and the DAQ converts the sampled volts back to degC; false: the
+  paper's path, the thermometers' own readings go to /daq/temperature and no channel is used.
+
+A third, ``stripe_sensors.quadrature`` (default false, like the paper's single-track sensors),
+adds a second sensor a quarter stripe pitch behind each one so that the speed gets its sign;
+without it /daq/speed carries speed magnitudes. The channels are filled in a fixed order
+(:func:`channel_map`): probes, rotor, left CB (stripes, IR), right CB (stripes, IR), spares;
+more than the boards' twelve channels is refused when the parameters are loaded.
 
 - :class:`NI9215` - quantisation (16 bit over +-10 V) and clipping, optional input noise.
 - Eddy-current probes - the plant's :class:`amb_plant.sensors.EddyCurrentProbes` (the volts the
   controller sees); :class:`ProbeConversion` is the post-processing v -> displacement per plane
   and the rigid-rotor extrapolation to the catcher-bearing planes.
-- :class:`StripeSensor` - fiber-optic sensor over ``stripes`` stripes per turn: a 0 / high V pulse
-  from the simulated angle.
+- :class:`StripeSensor` - fibre-optic sensor over ``stripes`` stripes per turn: a 0 / high V
+  pulse from the simulated angle (optionally placed a fraction of a pitch behind, for quadrature).
 - :class:`EdgeSpeedEstimator` - speed from the sampled pulse's rising edges the way a LabVIEW
   loop computes it: edges are only known to the sample clock (quantisation 1/fs), every
   1/update_rate the speed is the edge count over the last ``window`` divided by the time between
   the first and last edge in it (at least two edges), else from the last two edges, capped by
-  the time since the last edge when an edge is overdue, 0 after ``timeout`` without an edge.
+  the time since the last edge when an edge is overdue, 0 after ``timeout`` without an edge;
+  signed by the quadrature channel when there is one.
 - :class:`IRThermometer` - emissivity error, first-order lag, reading resolution and update rate,
   analog output 0-10 V over [output_low, output_high].
-- :class:`DaqFrontEnd` - all of the above on the channel map :data:`CHANNEL_MAP`, fed with
-  truth rows (``amb_plant.truth``) and returning raw frames, displacements, speeds, temperatures.
+- :class:`DaqFrontEnd` - all of the above on the channel map, fed with truth rows
+  (``amb_plant.truth``) and returning raw frames, displacements, speeds, temperatures.
+
+Names: the measured parts are named as the plant's joints (/amb/truth/joint_states): ``rotor``,
+``cb_left_inner_race``, ``cb_left_intermediate_race``, ``cb_right_inner_race``,
+``cb_right_intermediate_race``; channels are ``probe_<axis>_voltage``, ``stripe_<part>_voltage``
+(+ ``stripe_<part>_quadrature_voltage``), ``ir_<part>_voltage``, ``spare_<board>_ai<n>_voltage``.
 """
 from __future__ import annotations
 
@@ -34,19 +57,29 @@ from amb_plant.truth import COLUMN
 SIGMA = 5.670374419e-8  # W/(m^2 K^4), Stefan-Boltzmann (only ratios are used)
 KELVIN = 273.15
 
-#: Speed channels (JointState names) and the truth angle column each stripe sensor reads.
-SPEED_NAMES = ("rotor", "left_inner_race", "left_intermediate_race", "right_inner_race",
-               "right_intermediate_race")
-SPEED_ANGLE_COLUMN = {
-    "rotor": "rotor_angle",
-    "left_inner_race": "left_inner_race_angle",
-    "left_intermediate_race": "left_intermediate_race_angle",
-    "right_inner_race": "right_inner_race_angle",
-    "right_intermediate_race": "right_intermediate_race_angle",
-}
-TEMPERATURE_NAMES = ("left_inner_race", "right_inner_race")
+#: The measured parts, named as the plant's joints (sim_node's /amb/truth/joint_states).
+PART_NAMES = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_right_inner_race",
+              "cb_right_intermediate_race")
+#: The parts the paper's fibre sensors read: the rotor and the races of one catcher bearing.
+PAPER_STRIPE_PARTS = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race")
+#: The races with an IR thermometer.
+TEMPERATURE_NAMES = ("cb_left_inner_race", "cb_right_inner_race")
 DISPLACEMENT_COLUMNS = ("t", "x1", "y1", "x2", "y2")
 PROBE_AXES = ("x1", "y1", "x2", "y2")
+BOARDS = ("mod1", "mod2", "mod3")
+CHANNELS_PER_BOARD = 4
+
+
+def truth_column(part: str, quantity: str) -> str:
+    """Truth column of a part's quantity: ("cb_left_inner_race", "angle") -> "left_inner_race_angle"."""
+    return f"{part[3:] if part.startswith('cb_') else part}_{quantity}"
+
+
+def stripes_per_turn(part: str, stripe_sensors) -> int:
+    """Stripes on ``part`` (the ``daq.stripe_sensors`` counts)."""
+    if part == "rotor":
+        return stripe_sensors.stripes_rotor
+    return stripe_sensors.stripes_inner_race if part.endswith("inner_race") else stripe_sensors.stripes_intermediate_race
 
 
 def probe_channel(axis: str) -> str:
@@ -54,9 +87,9 @@ def probe_channel(axis: str) -> str:
     return f"probe_{axis}_voltage"
 
 
-def stripe_channel(part: str) -> str:
-    """Channel name of the stripe sensor over ``part`` (a SPEED_NAMES entry)."""
-    return f"stripe_{part}_voltage"
+def stripe_channel(part: str, quadrature: bool = False) -> str:
+    """Channel name of the stripe sensor over ``part`` (or of its quadrature partner)."""
+    return f"stripe_{part}_quadrature_voltage" if quadrature else f"stripe_{part}_voltage"
 
 
 def ir_channel(part: str) -> str:
@@ -64,25 +97,70 @@ def ir_channel(part: str) -> str:
     return f"ir_{part}_voltage"
 
 
-SPARE_CHANNEL = "spare_voltage"
-
-#: The documented channel map: board -> (channel names ai0..ai3). Names say what is wired there;
-#: the front end fills every column from the signal of that name (nothing relies on the order).
-CHANNEL_MAP: dict[str, tuple[str, str, str, str]] = {
-    "mod1": tuple(probe_channel(a) for a in PROBE_AXES),
-    "mod2": (stripe_channel("rotor"), stripe_channel("left_inner_race"),
-             stripe_channel("left_intermediate_race"), ir_channel("left_inner_race")),
-    "mod3": (stripe_channel("right_inner_race"), stripe_channel("right_intermediate_race"),
-             ir_channel("right_inner_race"), SPARE_CHANNEL),
-}
-BOARDS = tuple(CHANNEL_MAP)
-#: Every channel in board order (mod1 ai0 .. mod3 ai3), the column order of the ADC's input.
-CHANNELS = tuple(name for board in BOARDS for name in CHANNEL_MAP[board])
+def spare_channel(board: str, ai: int) -> str:
+    return f"spare_{board}_ai{ai}_voltage"
 
 
-def frame_label(board: str) -> str:
+@dataclass(frozen=True)
+class SignalPath:
+    """Which instruments exist and how they are wired (the ``daq:`` section's named assumptions)."""
+
+    stripe_parts: tuple = PART_NAMES     # parts with a stripe sensor, PART_NAMES order
+    quadrature: bool = False             # a second sensor a quarter pitch behind each
+    ir_through_ni9215: bool = True       # IR analog outputs on NI-9215 channels
+
+    @classmethod
+    def from_instruments(cls, inst) -> "SignalPath":
+        st = inst.stripe_sensors
+        parts = PART_NAMES if st.on_both_catcher_bearings else PAPER_STRIPE_PARTS
+        return cls(parts, bool(st.quadrature), bool(inst.ir_thermometer.through_ni9215))
+
+    def signals(self) -> list[str]:
+        """The analog signals on the boards, in wiring order: probes, rotor, left CB, right CB."""
+        out = [probe_channel(a) for a in PROBE_AXES]
+
+        def stripes(part):
+            if part in self.stripe_parts:
+                out.append(stripe_channel(part))
+                if self.quadrature:
+                    out.append(stripe_channel(part, quadrature=True))
+        stripes("rotor")
+        for cb in ("left", "right"):
+            stripes(f"cb_{cb}_inner_race")
+            stripes(f"cb_{cb}_intermediate_race")
+            if self.ir_through_ni9215:
+                out.append(ir_channel(f"cb_{cb}_inner_race"))
+        return out
+
+    def channel_map(self) -> dict[str, tuple[str, ...]]:
+        """board -> channel names ai0..ai3; unused channels are spares (0 V)."""
+        sig = self.signals()
+        capacity = len(BOARDS) * CHANNELS_PER_BOARD
+        if len(sig) > capacity:
+            raise ValueError(f"{len(sig)} analog signals do not fit the {capacity} channels of "
+                             f"{len(BOARDS)} NI-9215 boards")
+        out = {}
+        for i, board in enumerate(BOARDS):
+            names = []
+            for ai in range(CHANNELS_PER_BOARD):
+                j = i * CHANNELS_PER_BOARD + ai
+                names.append(sig[j] if j < len(sig) else spare_channel(board, ai))
+            out[board] = tuple(names)
+        return out
+
+
+def channel_map(inst=None) -> dict[str, tuple[str, ...]]:
+    """The channel map of the instruments ``inst`` (default: the emulation's default wiring)."""
+    return (SignalPath() if inst is None else SignalPath.from_instruments(inst)).channel_map()
+
+
+#: The default channel map (five stripe sensors, IR through the boards, no quadrature).
+CHANNEL_MAP = channel_map()
+
+
+def frame_label(board: str, cmap=None) -> str:
     """dim[1] label of a raw frame: the columns, sample time first."""
-    return ",".join(("t",) + CHANNEL_MAP[board])
+    return ",".join(("t",) + (cmap or CHANNEL_MAP)[board])
 
 
 # --------------------------------------------------------------------------------------------
@@ -125,6 +203,12 @@ class ProbeConversion:
 
     x = v / G_s - x0 / 2 (eq. 1 inverted; the plant's probe model provides the constants).
     Probe planes at z = -l_s (1) and +l_s (2); CB planes at z = -l_b (left) and +l_b (right).
+
+    No output range: the probe model (the plant's ``probe:`` section) has none, so eq. 1 stays
+    linear beyond its 0 V floor - a journal more than x0/2 = 125 um towards a probe (which the
+    catcher bearings' compliance allows: ~140 um in a drop) reads below 0 V, e.g. -0.26 V, and
+    converts back to its true displacement. A real probe driver would clip at the end of its
+    output range (often 0 V or its supply); the NI-9215 itself only clips at +-10 V.
     """
 
     def __init__(self, params):
@@ -144,16 +228,19 @@ class ProbeConversion:
 
 
 class StripeSensor:
-    """Fiber-optic stripe sensor: ``high`` V while a reflective stripe (``duty`` of the pitch)
-    passes, 0 V otherwise. Stripe j starts at angle 2 pi j / stripes."""
+    """Fibre-optic stripe sensor: ``high`` V while a reflective stripe (``duty`` of the pitch)
+    passes, 0 V otherwise. Stripe j starts at angle 2 pi j / stripes; a sensor mounted ``lag``
+    pitches behind (in the sense of positive rotation) sees every stripe ``lag`` of a pitch later:
+    a quadrature partner has lag = 1/4."""
 
-    def __init__(self, stripes, duty=0.5, high=5.0):
+    def __init__(self, stripes, duty=0.5, high=5.0, lag=0.0):
         self.stripes = int(stripes)
         self.duty = float(duty)
         self.high = float(high)
+        self.lag = float(lag)
 
     def voltage(self, angle) -> np.ndarray:
-        phase = np.mod(np.asarray(angle, dtype=float) * self.stripes / (2 * math.pi), 1.0)
+        phase = np.mod(np.asarray(angle, dtype=float) * self.stripes / (2 * math.pi) - self.lag, 1.0)
         return np.where(phase < self.duty, self.high, 0.0)
 
 
@@ -165,6 +252,14 @@ class EdgeSpeedEstimator:
     an edge is seen at the first sample at or after it, so each edge time is late by [0, 1/fs)
     and a span T between two edges is known to within 1/fs: the estimate over n edges errs by
     at most omega_avg * (1/fs) / (T - 1/fs) (:meth:`quantisation_bound`).
+
+    Direction: without a quadrature channel the estimate is the speed magnitude (>= 0): one
+    stripe track looks the same turning either way. With one (``feed(t, a, b)``, the partner a
+    quarter pitch behind), the partner's level at each rising edge of the main channel gives the
+    sense: turning forward (+z) the main channel rises at a stripe's leading boundary, where the
+    partner is still low (its phase is 3/4 of a pitch); turning backward it rises at the
+    trailing boundary, where the partner is high (phase duty - 1/4) - valid for 1/4 < duty < 3/4.
+    The estimate takes the sense of the last edge it uses.
     """
 
     def __init__(self, stripes, sample_rate, update_rate, window, timeout, threshold):
@@ -176,6 +271,7 @@ class EdgeSpeedEstimator:
         self.threshold = float(threshold)
         self._prev_level = None
         self._edges: list[float] = []
+        self._senses: list[float] = []      # +1 / -1 per edge (+1 without quadrature)
         self._next_update = None
 
     def quantisation_bound(self, omega_avg, span):
@@ -204,10 +300,11 @@ class EdgeSpeedEstimator:
         overdue = t_u - last
         if overdue > period:           # the next edge is late: the speed is below pitch / overdue
             w = min(w, pitch / overdue)
-        return w
+        return w * self._senses[hi - 1]
 
-    def feed(self, t, volts):
-        """Process a block; returns (update times, speeds) of the updates it completed."""
+    def feed(self, t, volts, quadrature_volts=None):
+        """Process a block (sample times, main channel volts, optionally the quadrature partner's
+        volts); returns (update times, speeds) of the updates it completed."""
         t = np.asarray(t, dtype=float)
         level = np.asarray(volts, dtype=float) >= self.threshold
         if t.size == 0:
@@ -218,6 +315,11 @@ class EdgeSpeedEstimator:
         prev = np.concatenate(([self._prev_level], level[:-1]))
         rising = np.flatnonzero(level & ~prev)
         self._edges.extend(t[rising].tolist())
+        if quadrature_volts is None:
+            self._senses.extend([1.0] * rising.size)
+        else:
+            partner_high = np.asarray(quadrature_volts, dtype=float)[rising] >= self.threshold
+            self._senses.extend(np.where(partner_high, -1.0, 1.0).tolist())
         self._prev_level = bool(level[-1])
         times, speeds = [], []
         while self._next_update <= t[-1] + 1e-12:
@@ -230,6 +332,7 @@ class EdgeSpeedEstimator:
         cut = int(np.searchsorted(self._edges, horizon))
         if cut > 2:
             del self._edges[: cut - 2]
+            del self._senses[: cut - 2]
         return np.asarray(times), np.asarray(speeds)
 
 
@@ -324,17 +427,19 @@ class DaqOutput:
     frames: dict = field(default_factory=dict)     # board -> (n, 5) [t, ai0..ai3] quantised V
     displacement: np.ndarray | None = None          # (n, 5) [t, x1, y1, x2, y2] m
     speed_times: np.ndarray | None = None           # (m,)
-    speeds: np.ndarray | None = None                # (m, 5) rad/s, SPEED_NAMES order
+    speeds: np.ndarray | None = None                # (m, parts) rad/s, DaqFrontEnd.speed_names order
     temperature_times: np.ndarray | None = None     # (p,)
     temperatures: np.ndarray | None = None          # (p, 2) degC, TEMPERATURE_NAMES order
 
 
 class DaqFrontEnd:
-    """The three NI-9215 boards with every instrument on :data:`CHANNEL_MAP`.
+    """The three NI-9215 boards with every instrument of the signal path on its channel map.
 
     Feed truth rows (columns of ``amb_plant.truth.TRUTH_COLUMNS``, increasing time) with
     :meth:`process`. The boards sample on their own clock t_k = k / fs; the analog signals are
-    reconstructed between plant samples by linear interpolation. Raw frames are emitted per
+    reconstructed between plant samples by linear interpolation. Every analog signal is built
+    under its channel name and the frames, displacements, speeds and temperatures are taken from
+    the sampled channels by name (:attr:`channel_map`). Raw frames are emitted per
     ``frame_period`` of sample clock (all boards share the clock, as one cDAQ chassis).
     """
 
@@ -347,13 +452,17 @@ class DaqFrontEnd:
         rng = np.random.default_rng(seed)
         self.adc = NI9215.from_instruments(instruments, rng)
         self.probe = ProbeConversion(params)
-        stripes = {"rotor": st.stripes_rotor, "inner_race": st.stripes_inner_race,
-                   "intermediate_race": st.stripes_intermediate_race}
-        self.stripes = {}
-        self.speed = {}
-        for name in SPEED_NAMES:
-            n = stripes["rotor" if name == "rotor" else name.split("_", 1)[1]]
+        self.path = SignalPath.from_instruments(instruments)
+        self.channel_map = self.path.channel_map()
+        self.channels = tuple(name for board in BOARDS for name in self.channel_map[board])
+        #: /daq/speed joint names: the parts with a stripe sensor (the plant's joint names)
+        self.speed_names = self.path.stripe_parts
+        self.stripes, self.partners, self.speed = {}, {}, {}
+        for name in self.speed_names:
+            n = stripes_per_turn(name, st)
             self.stripes[name] = StripeSensor(n, st.duty_cycle, st.pulse_high)
+            if self.path.quadrature:
+                self.partners[name] = StripeSensor(n, st.duty_cycle, st.pulse_high, lag=0.25)
             self.speed[name] = EdgeSpeedEstimator(n, self.fs, st.update_rate, st.window, st.timeout,
                                                   st.threshold)
         self.ir = {name: IRThermometer.from_instruments(instruments, params.thermal.ambient)
@@ -363,13 +472,10 @@ class DaqFrontEnd:
         self._next_k = None
         self._pending = {b: [] for b in BOARDS}
         self._pending_n = 0
-        self._columns = self._needed_columns()
-
-    def _needed_columns(self):
-        cols = ["probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage"]
-        cols += [SPEED_ANGLE_COLUMN[n] for n in SPEED_NAMES]
-        cols += [f"{n.split('_')[0]}_inner_race_temperature" for n in TEMPERATURE_NAMES]
-        return [COLUMN[c] for c in cols]
+        #: truth column read for each signal the instruments need
+        self._inputs = {**{probe_channel(a): COLUMN[probe_channel(a)] for a in PROBE_AXES},
+                        **{f"{n}.angle": COLUMN[truth_column(n, "angle")] for n in self.speed_names},
+                        **{f"{n}.temperature": COLUMN[truth_column(n, "temperature")] for n in TEMPERATURE_NAMES}}
 
     def _sample_clock(self, rows):
         """Sample times k / fs covered by the rows (and the previous batch's last row)."""
@@ -394,49 +500,50 @@ class DaqFrontEnd:
         if ks.size == 0:
             return out
         t = ks / self.fs
-        sig = np.empty((t.size, len(self._columns)))
-        for j, c in enumerate(self._columns):
-            sig[:, j] = np.interp(t, src[:, 0], src[:, c])
-        probes_v = sig[:, 0:4]
-        angles = sig[:, 4:9]
-        temps = sig[:, 9:11]
+        truth = {key: np.interp(t, src[:, 0], src[:, c]) for key, c in self._inputs.items()}
         # the analog signal of every instrument, by channel name
-        analog = {probe_channel(a): probes_v[:, j] for j, a in enumerate(PROBE_AXES)}
-        for j, name in enumerate(SPEED_NAMES):
-            analog[stripe_channel(name)] = self.stripes[name].voltage(angles[:, j])
+        analog = {probe_channel(a): truth[probe_channel(a)] for a in PROBE_AXES}
+        for name in self.speed_names:
+            analog[stripe_channel(name)] = self.stripes[name].voltage(truth[f"{name}.angle"])
+            if name in self.partners:
+                analog[stripe_channel(name, quadrature=True)] = self.partners[name].voltage(truth[f"{name}.angle"])
         ir_times, ir_read = [], []
-        for j, name in enumerate(TEMPERATURE_NAMES):
-            v, ut, ur = self.ir[name].feed(t, temps[:, j], self.dt)
+        for name in TEMPERATURE_NAMES:
+            v, ut, ur = self.ir[name].feed(t, truth[f"{name}.temperature"], self.dt)
             analog[ir_channel(name)] = v
             ir_times.append(ut)
             ir_read.append(ur)
-        analog[SPARE_CHANNEL] = np.zeros(t.size)
-        # the boards sample the channels of the map; q holds them in CHANNELS order
-        q = self.adc.sample(np.column_stack([analog[name] for name in CHANNELS]))
-        sampled = {name: q[:, i] for i, name in enumerate(CHANNELS)}
+        zero = np.zeros(t.size)
+        # the boards sample the channels of the map (spares: 0 V); q holds them in channel order
+        q = self.adc.sample(np.column_stack([analog[n] if not n.startswith("spare_") else zero
+                                             for n in self.channels]))
+        sampled = {name: q[:, i] for i, name in enumerate(self.channels)}
         # engineering units from the sampled volts, each picked by its channel name
         disp = np.empty((t.size, 5))
         disp[:, 0] = t
         disp[:, 1:] = self.probe.displacement(np.column_stack([sampled[probe_channel(a)] for a in PROBE_AXES]))
         out.displacement = disp
         sp_t, sp = None, []
-        for name in SPEED_NAMES:
-            ut, w = self.speed[name].feed(t, sampled[stripe_channel(name)])
+        for name in self.speed_names:
+            partner = sampled.get(stripe_channel(name, quadrature=True))
+            ut, w = self.speed[name].feed(t, sampled[stripe_channel(name)], partner)
             sp_t = ut
             sp.append(w)
         out.speed_times = sp_t
-        out.speeds = np.column_stack(sp) if sp_t.size else np.zeros((0, len(SPEED_NAMES)))
+        out.speeds = np.column_stack(sp) if sp_t.size else np.zeros((0, len(self.speed_names)))
         out.temperature_times = ir_times[0]
-        if ir_times[0].size:
+        if not ir_times[0].size:
+            out.temperatures = np.zeros((0, len(TEMPERATURE_NAMES)))
+        elif self.path.ir_through_ni9215:
             # the reading as the DAQ sees it: the sampled analog output converted back to degC
-            idx = np.searchsorted(t, ir_times[0] - 1e-12)
-            idx = np.clip(idx, 0, t.size - 1)
+            idx = np.clip(np.searchsorted(t, ir_times[0] - 1e-12), 0, t.size - 1)
             out.temperatures = np.column_stack([
                 self.ir[name].temperature_from_volts(sampled[ir_channel(name)][idx]) for name in TEMPERATURE_NAMES])
         else:
-            out.temperatures = np.zeros((0, 2))
+            # the paper's path: the thermometers' own readings, no NI-9215 channel in between
+            out.temperatures = np.column_stack(ir_read)
         # raw frames per frame_period
-        frames = {b: np.column_stack([t] + [sampled[name] for name in CHANNEL_MAP[b]]) for b in BOARDS}
+        frames = {b: np.column_stack([t] + [sampled[name] for name in self.channel_map[b]]) for b in BOARDS}
         for b in BOARDS:
             self._pending[b].append(frames[b])
         self._pending_n += t.size

@@ -40,7 +40,7 @@ class Spec:
     unit: str           # unit of the YAML value (for messages and descriptors)
     description: str
     closed_low: bool = False
-    kind: str = "float"  # float | int
+    kind: str = "float"  # float | int | bool
 
     @property
     def full_key(self) -> str:
@@ -52,12 +52,18 @@ class Spec:
         return self.key
 
     def range_text(self) -> str:
+        if self.kind == "bool":
+            return "true | false"
         lo = "[" if self.closed_low else "("
         return f"{lo}{self.low:g}, {self.high:g}]{' ' + self.unit if self.unit else ''}"
 
     def check(self, value) -> float | int:
         """The SI value of ``value`` (in the key's unit) or InstrumentParameterError."""
         where = f"{self.full_key} = {value!r}"
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise InstrumentParameterError(f"{where} has the wrong type: accepted {self.range_text()}")
+            return value
         if isinstance(value, str):
             try:
                 value = float(value)   # PyYAML reads 1e-6 as a string
@@ -78,6 +84,10 @@ def _s(key, factor, low, high, unit, description, closed_low=False, kind="float"
     return Spec(key, factor, low, high, unit, description, closed_low, kind)
 
 
+def _flag(key, description):
+    return Spec(key, 1.0, 0.0, 1.0, "", description, True, "bool")
+
+
 SPECS: tuple[Spec, ...] = (
     _s("ni9215.sample_rate_hz", 1.0, 0.0, 100e3, "Hz", "NI-9215 sample rate per channel (board max 100 kS/s)"),
     _s("ni9215.range_V", 1.0, 0.0, 10.0, "V", "NI-9215 input range +-range (data sheet: 10 V)"),
@@ -94,6 +104,10 @@ SPECS: tuple[Spec, ...] = (
     _s("stripe_sensors.update_rate_hz", 1.0, 0.0, 100e3, "Hz", "speed estimate update rate"),
     _s("stripe_sensors.window_ms", 1e-3, 0.0, 1e4, "ms", "edge counting window of the speed estimate"),
     _s("stripe_sensors.timeout_ms", 1e-3, 0.0, 1e5, "ms", "no edge for this long: speed reads 0"),
+    _flag("stripe_sensors.on_both_catcher_bearings", "stripe sensors on the races of both CBs (five "
+          "sensors); false: the paper's three (rotor, left inner race, left intermediate race)"),
+    _flag("stripe_sensors.quadrature", "a second stripe sensor a quarter pitch behind each, so /daq/speed "
+          "is signed; false: single-track sensors (the paper's), speed magnitudes"),
     _s("ir_thermometer.surface_emissivity", 1.0, 0.0, 1.0, "", "emissivity of the measured spot"),
     _s("ir_thermometer.emissivity_setting", 1.0, 0.0, 1.0, "", "emissivity set on the instrument"),
     _s("ir_thermometer.time_constant_ms", 1e-3, 0.0, 1e5, "ms", "first-order response time (63 %)", True),
@@ -101,6 +115,8 @@ SPECS: tuple[Spec, ...] = (
     _s("ir_thermometer.update_rate_hz", 1.0, 0.0, 10e3, "Hz", "reading update rate"),
     _s("ir_thermometer.output_low_C", 1.0, -273.15, 3000.0, "degC", "temperature at 0 V analog output", True),
     _s("ir_thermometer.output_high_C", 1.0, -273.15, 3000.0, "degC", "temperature at 10 V analog output"),
+    _flag("ir_thermometer.through_ni9215", "IR analog outputs sampled on NI-9215 channels; false: the "
+          "paper's path, the thermometers' own readings (no channel)"),
 )
 SPEC = {s.key: s for s in SPECS}
 
@@ -170,8 +186,31 @@ def load_instruments(path: str | Path | None = None,
     return inst
 
 
+#: Three NI-9215 boards of four channels (paper section 4).
+NI9215_CHANNELS = 12
+
+
+def analog_channels_needed(stripe_sensors, ir_thermometer) -> int:
+    """NI-9215 channels the signal path takes: 4 probes, 1 or 2 per stripe sensor (quadrature),
+    2 IR outputs when they go through the boards."""
+    sensors = 5 if stripe_sensors.on_both_catcher_bearings else 3
+    return 4 + sensors * (2 if stripe_sensors.quadrature else 1) + (2 if ir_thermometer.through_ni9215 else 0)
+
+
 def _check_consistency(p: Instruments) -> None:
     st, ni, ir = p.stripe_sensors, p.ni9215, p.ir_thermometer
+    needed = analog_channels_needed(st, ir)
+    if needed > NI9215_CHANNELS:
+        raise InstrumentParameterError(
+            f"{SECTION}.stripe_sensors.quadrature = true needs {needed} NI-9215 channels with "
+            f"stripe_sensors.on_both_catcher_bearings = {str(st.on_both_catcher_bearings).lower()} and "
+            f"ir_thermometer.through_ni9215 = {str(ir.through_ni9215).lower()}: the three boards have "
+            f"{NI9215_CHANNELS}; accepted with stripe_sensors.on_both_catcher_bearings = false "
+            f"(the paper's three sensors)")
+    if st.quadrature and not 0.25 < st.duty_cycle < 0.75:
+        raise InstrumentParameterError(
+            f"{SECTION}.stripe_sensors.duty_cycle = {p.raw['stripe_sensors']['duty_cycle']!r} cannot give "
+            f"a quadrature pair its sense: accepted (0.25, 0.75) with stripe_sensors.quadrature = true")
     if st.pulse_high > ni.range:
         raise InstrumentParameterError(
             f"{SECTION}.stripe_sensors.pulse_high_V = {p.raw['stripe_sensors']['pulse_high_V']!r} exceeds "

@@ -77,12 +77,12 @@ def run_metrics(run) -> dict:
         names = run.speed_names
         w = {n: run.speed[:, i] for i, n in enumerate(names)}
         st = run.speed_t
-        daq["inner_race_spin_up_s"] = M.inner_race_spin_up_time(st, w["rotor"], w[f"{CB}_inner_race"], t_cut, rr, rb)
+        daq["inner_race_spin_up_s"] = M.inner_race_spin_up_time(st, w["rotor"], w[f"cb_{CB}_inner_race"], t_cut, rr, rb)
         daq["intermediate_race_spin_up_s"] = M.intermediate_race_spin_up_time(
-            st, w[f"{CB}_intermediate_race"], t_cut)
-        daq["intermediate_to_inner_speed_ratio"] = M.speed_ratio(st, w[f"{CB}_intermediate_race"],
-                                                                 w[f"{CB}_inner_race"])
-    key = f"{CB}_inner_race"
+            st, w[f"cb_{CB}_intermediate_race"], t_cut)
+        daq["intermediate_to_inner_speed_ratio"] = M.speed_ratio(st, w[f"cb_{CB}_intermediate_race"],
+                                                                 w[f"cb_{CB}_inner_race"])
+    key = f"cb_{CB}_inner_race"
     if key in run.temperature and not math.isnan(t_cut):
         tt, temp = run.temperature[key]
         daq["max_temperature_rise_K"] = M.max_temperature_rise(tt, temp, t_cut)
@@ -184,8 +184,8 @@ def fig_speeds(runs, out):
         if run.speed is not None and run.speed.shape[0]:
             ts = _rel(run, run.speed_t)
             ms = ts >= -0.005
-            for name, lab in (("rotor", "rotor"), (f"{CB}_inner_race", "inner race"),
-                              (f"{CB}_intermediate_race", "intermediate race")):
+            for name, lab in (("rotor", "rotor"), (f"cb_{CB}_inner_race", "inner race"),
+                              (f"cb_{CB}_intermediate_race", "intermediate race")):
                 i = run.speed_names.index(name)
                 ax.plot(ts[ms], run.speed[ms, i], ".", ms=1.5, label=f"{lab} (stripe sensor)")
         ax.set_xlabel("time after power cut (s)")
@@ -207,7 +207,7 @@ def fig_heat(runs, out):
 def fig_temperature(runs, out):
     def series(r):
         s = [("inner race (thermal model)", r.col("t"), r.col(f"{CB}_inner_race_temperature"), "-")]
-        key = f"{CB}_inner_race"
+        key = f"cb_{CB}_inner_race"
         if key in r.temperature:
             s.append(("inner race (IR thermometer)", r.temperature[key][0], r.temperature[key][1], "--"))
         return s

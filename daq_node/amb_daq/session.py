@@ -33,8 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .bag import BagError, BagRecorder, qos_profile
-from .instruments import (BOARDS, CHANNEL_MAP, DISPLACEMENT_COLUMNS, SPEED_NAMES, TEMPERATURE_NAMES,
-                          DaqFrontEnd)
+from .instruments import BOARDS, DISPLACEMENT_COLUMNS, TEMPERATURE_NAMES, DaqFrontEnd
 
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -295,12 +294,13 @@ class DaqSession:
         c = self.codec
         for b, fr in out.frames.items():
             if fr.shape[0]:
-                res.append((f"/daq/raw/{b}", _ns(fr[-1, 0]), c.multiarray(("t",) + CHANNEL_MAP[b], fr), _ns(fr[0, 0])))
+                res.append((f"/daq/raw/{b}", _ns(fr[-1, 0]), c.multiarray(("t",) + self.front.channel_map[b], fr),
+                            _ns(fr[0, 0])))
         d = out.displacement
         if d is not None and d.shape[0]:
             res.append(("/daq/displacement", _ns(d[-1, 0]), c.multiarray(DISPLACEMENT_COLUMNS, d), _ns(d[0, 0])))
         for i, tu in enumerate(out.speed_times if out.speed_times is not None else ()):
-            res.append(("/daq/speed", _ns(tu), c.joint_state(tu, SPEED_NAMES, out.speeds[i]), _ns(tu)))
+            res.append(("/daq/speed", _ns(tu), c.joint_state(tu, self.front.speed_names, out.speeds[i]), _ns(tu)))
         res_ir = self.inst.ir_thermometer.resolution
         var = (res_ir ** 2) / 12.0
         for i, tu in enumerate(out.temperature_times if out.temperature_times is not None else ()):
@@ -371,7 +371,7 @@ class DaqSession:
             "wall_time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "journal_radius_m": repr(p.rotor.journal_radius), "bore_radius_m": repr(p.contact.bore_radius),
             "sensor_offset_m": repr(p.rotor.sensor_offset), "cb_offset_m": repr(p.rotor.cb_offset),
-            "channel_map": json.dumps(CHANNEL_MAP), "instruments": json.dumps(self.inst.yaml_values()),
+            "channel_map": json.dumps(self.front.channel_map), "instruments": json.dumps(self.inst.yaml_values()),
             "parameters_source": str(p.source),
         }
         if self.t_cut is not None:

@@ -15,9 +15,11 @@ topic                           type                               content
 /daq/displacement               std_msgs/Float64MultiArray         t, x1, y1, x2, y2 (m), probe
                                                                    planes, from the sampled V
 /daq/speed                      sensor_msgs/JointState             velocity (rad/s) of rotor,
-                                                                   {left,right}_{inner,
-                                                                   intermediate}_race
-/daq/temperature/<cb>_inner_race sensor_msgs/Temperature           IR thermometer (degC)
+                                                                   cb_{left,right}_{inner,
+                                                                   intermediate}_race (joint
+                                                                   names); magnitudes unless
+                                                                   daq.stripe_sensors.quadrature
+/daq/temperature/cb_<cb>_inner_race sensor_msgs/Temperature        IR thermometer (degC)
 /daq/recording                  std_msgs/String (transient local)  recorder state (JSON)
 /diagnostics                    diagnostic_msgs/DiagnosticArray    recorder health (1 Hz wall)
 ==============================  =================================  ==========================
@@ -156,7 +158,9 @@ class DaqNode(Node):
         self.create_timer(1.0, self._housekeeping, clock=wall)
         self._publish_status(self.session.status())
         self.get_logger().info(
-            f"daq_node ready: NI-9215 x3 at {self.inst.ni9215.sample_rate:g} S/s/ch, bags into "
+            f"daq_node ready: NI-9215 x3 at {self.inst.ni9215.sample_rate:g} S/s/ch, /daq/speed "
+            f"{'signed (quadrature)' if self.inst.stripe_sensors.quadrature else 'magnitudes (single-track)'} "
+            f"of {', '.join(self.session.front.speed_names)}, bags into "
             f"{p['bag_dir']}, auto_trigger={p['auto_trigger']}, pre-trigger {p['pre_trigger_s']:g} s")
 
     # ------------------------------------------------------------------ parameters
@@ -185,6 +189,9 @@ class DaqNode(Node):
             if s.kind == "int":
                 d.type = ParameterType.PARAMETER_INTEGER
                 default = int(default)
+            elif s.kind == "bool":
+                d.type = ParameterType.PARAMETER_BOOL
+                default = bool(default)
             else:
                 d.type = ParameterType.PARAMETER_DOUBLE
                 default = float(default)

@@ -115,7 +115,7 @@ class BenchPublisher(Node):
             loop[:, 10:14] = 1.0
             self.loop_pub.publish(_batch(loop, LOOP_COLUMNS))
             self.published["/amb/truth/loop"].append(loop)
-            js = JointState(name=["rotor", "left_inner_race"],
+            js = JointState(name=["rotor", "cb_left_inner_race"],
                             velocity=[float(rows[-1, COLUMN["rotor_speed"]]),
                                       float(rows[-1, COLUMN["left_inner_race_speed"]])])
             js.header.stamp = stamp(tb)

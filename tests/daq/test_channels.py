@@ -14,6 +14,8 @@ dim[1] label and checked against the plant's truth by another route than the DAQ
 - IR channels: the analog output mapped back to degC equals the truth temperature of that race;
 - spare channels read 0 V.
 
+Three signal paths: the default, the paper's and the paper's sensors as quadrature pairs.
+
 Instruments for this test: IR thermometers without lag and resolution, updating at 10 kHz, so the
 channel follows its race's temperature to a few mK and the left and right races (which heat
 differently) cannot be confused within the tolerance; everything else is the default.
@@ -35,7 +37,16 @@ from amb_daq.params import load_instruments
 
 SHARP_IR = {"ir_thermometer.time_constant_ms": 0.0, "ir_thermometer.resolution_C": 0.0,
             "ir_thermometer.update_rate_hz": 10000.0}
-PARTS = ("rotor", "left_inner_race", "left_intermediate_race", "right_inner_race", "right_intermediate_race")
+#: The signal paths under test: the emulation's default, the paper's (three stripe sensors, IR
+#: thermometers beside the boards), and the paper's sensors as quadrature pairs with the IR
+#: outputs on the boards (all twelve channels used).
+LAYOUTS = {
+    "default": {},
+    "paper": {"stripe_sensors.on_both_catcher_bearings": False, "ir_thermometer.through_ni9215": False},
+    "paper_quadrature": {"stripe_sensors.on_both_catcher_bearings": False, "stripe_sensors.quadrature": True},
+}
+PARTS = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_right_inner_race",
+         "cb_right_intermediate_race")          # the plant's joint names (sim_node's JOINT_NAMES)
 
 
 def _read_bag(bag):
@@ -72,10 +83,51 @@ def _read_bag(bag):
             "temps": {k: np.array(v) for k, v in temps.items()}, "custom": custom}
 
 
-@pytest.fixture(scope="module")
-def bag(tmp_path_factory, ddcb_drop):
-    inst = load_instruments(overrides=SHARP_IR)
+@pytest.fixture(scope="module", params=list(LAYOUTS))
+def bag(request, tmp_path_factory, ddcb_drop):
+    inst = load_instruments(overrides={**SHARP_IR, **LAYOUTS[request.param]})
     return _read_bag(record_drop(ddcb_drop, tmp_path_factory.mktemp("channels"), instruments=inst)), inst
+
+
+def _truth(tr, part, quantity):
+    """Truth column of a part named as the plant's joints: cb_left_inner_race -> left_inner_race_*."""
+    return tr[f"{part[3:] if part.startswith('cb_') else part}_{quantity}"]
+
+
+def _stripe_parts(inst):
+    if inst.stripe_sensors.on_both_catcher_bearings:
+        return PARTS
+    return ("rotor", "cb_left_inner_race", "cb_left_intermediate_race")
+
+
+def _stripes(inst, part):
+    st = inst.stripe_sensors
+    if part == "rotor":
+        return st.stripes_rotor
+    return st.stripes_inner_race if part.endswith("inner_race") else st.stripes_intermediate_race
+
+
+def test_joint_names_are_the_plants():
+    from sim_node.lockstep import JOINT_NAMES
+    assert tuple(JOINT_NAMES) == PARTS
+
+
+def test_every_channel_is_a_signal_of_the_layout_or_spare(bag):
+    """The map holds exactly the layout's signals once each, the rest are spares reading 0 V."""
+    data, inst = bag
+    names = [n for b in sorted(data["labels"]) for n in data["labels"][b][1:]]
+    assert len(names) == 12 and len(set(names)) == 12
+    signals = {f"probe_{a}_voltage" for a in ("x1", "y1", "x2", "y2")}
+    for part in _stripe_parts(inst):
+        signals.add(f"stripe_{part}_voltage")
+        if inst.stripe_sensors.quadrature:
+            signals.add(f"stripe_{part}_quadrature_voltage")
+    if inst.ir_thermometer.through_ni9215:
+        signals |= {"ir_cb_left_inner_race_voltage", "ir_cb_right_inner_race_voltage"}
+    assert {n for n in names if not n.startswith("spare_")} == signals
+    for name in names:
+        if name.startswith("spare_"):
+            assert np.all(data["channels"][name][3] == 0.0), name
 
 
 def _rising_edges(t, v, threshold):
@@ -98,7 +150,7 @@ def _edge_speeds(edges, pitch, stretch=0.01):
 
 
 def _truth_mean_speed(truth, part, t0, t1):
-    angle = truth[f"{part}_angle"]
+    angle = _truth(truth, part, "angle")
     t = truth["t"]
     return (np.interp(t1, t, angle) - np.interp(t0, t, angle)) / (t1 - t0)
 
@@ -136,28 +188,39 @@ def test_stripe_channel_edges_give_the_speed_of_its_part(bag, part):
     stretch of duration T between first and last edge the edge speed and the truth's mean speed
     (angle travelled / T at the detected edge times) differ by at most 2 w / (fs T), the angle
     the part turns in one sample at each end. The other parts' speeds must miss this bound on
-    some stretch (the check tells the channels apart)."""
+    some stretch (the check tells the channels apart). A quadrature partner's edges give the same
+    speed, and it is low at every rising edge of its main channel (every part turns forward)."""
     data, inst = bag
     st = inst.stripe_sensors
-    n = st.stripes_rotor if part == "rotor" else (
-        st.stripes_inner_race if "inner" in part else st.stripes_intermediate_race)
-    _, _, t, v = data["channels"][f"stripe_{part}_voltage"]
-    assert set(np.unique(v)) <= {0.0, st.pulse_high}, "a stripe channel holds 0 / high V pulses"
-    edges = _rising_edges(t, v, 0.5 * st.pulse_high)
+    if part not in _stripe_parts(inst):
+        assert f"stripe_{part}_voltage" not in data["channels"]
+        return
+    n = _stripes(inst, part)
     tr = data["truth"]
-    travelled = tr[f"{part}_angle"][-1] - tr[f"{part}_angle"][0]
-    assert abs(edges.size - travelled * n / (2 * math.pi)) <= 2
     fs = inst.ni9215.sample_rate
-    stretches = _edge_speeds(edges, 2 * math.pi / n)
-    if part.endswith("intermediate_race") or part == "rotor" or part.endswith("inner_race"):
-        assert stretches or travelled < 4 * math.pi / n
-    for t0, t1, w in stretches:
-        w_true = _truth_mean_speed(tr, part, t0, t1)
-        assert abs(w - w_true) <= 2 * abs(w_true) / (fs * (t1 - t0)) + 1e-9, (part, t0)
-    others = [p for p in PARTS if p != part]
-    for other in others:
-        assert any(abs(w - _truth_mean_speed(tr, other, t0, t1)) > 2 * abs(w) / (fs * (t1 - t0)) + 1e-9
-                   for t0, t1, w in stretches), f"{part} and {other} cannot be told apart"
+    names = [f"stripe_{part}_voltage"] + ([f"stripe_{part}_quadrature_voltage"] if st.quadrature else [])
+    for name in names:
+        _, _, t, v = data["channels"][name]
+        assert set(np.unique(v)) <= {0.0, st.pulse_high}, "a stripe channel holds 0 / high V pulses"
+        edges = _rising_edges(t, v, 0.5 * st.pulse_high)
+        angle = _truth(tr, part, "angle")
+        travelled = np.interp(t[-1], tr["t"], angle) - np.interp(t[0], tr["t"], angle)
+        assert abs(edges.size - travelled * n / (2 * math.pi)) <= 2
+        stretches = _edge_speeds(edges, 2 * math.pi / n)
+        assert len(stretches) >= 5
+        for t0, t1, w in stretches:
+            w_true = _truth_mean_speed(tr, part, t0, t1)
+            assert abs(w - w_true) <= 2 * abs(w_true) / (fs * (t1 - t0)) + 1e-9, (name, t0)
+        for other in PARTS:
+            if other != part:
+                assert any(abs(w - _truth_mean_speed(tr, other, t0, t1)) > 2 * abs(w) / (fs * (t1 - t0)) + 1e-9
+                           for t0, t1, w in stretches), f"{part} and {other} cannot be told apart"
+    if st.quadrature:
+        _, _, t, a = data["channels"][names[0]]
+        b = data["channels"][names[1]][3]
+        hi = a >= 0.5 * st.pulse_high
+        rising = np.flatnonzero(hi[1:] & ~hi[:-1]) + 1
+        assert rising.size > 10 and np.all(b[rising] == 0.0)
 
 
 def _held_at_updates(t, truth_t, temperature, update_rate):
@@ -180,7 +243,10 @@ def test_ir_channel_volts_give_the_temperature_of_its_race(bag, cb):
     differently by a few mK here), so a swapped label fails."""
     data, inst = bag
     ir = inst.ir_thermometer
-    _, _, t, v = data["channels"][f"ir_{cb}_inner_race_voltage"]
+    if not ir.through_ni9215:            # the paper's path: no channel for the thermometers
+        assert not any(n.startswith("ir_") for n in data["channels"])
+        return
+    _, _, t, v = data["channels"][f"ir_cb_{cb}_inner_race_voltage"]
     reading = ir.output_low + v / 10.0 * (ir.output_high - ir.output_low)
     tr = data["truth"]
     tol = _lsb_in_degc(inst) / 2 + 1e-9
@@ -189,14 +255,6 @@ def test_ir_channel_volts_give_the_temperature_of_its_race(bag, cb):
     other = "right" if cb == "left" else "left"
     wrong = _held_at_updates(t, tr["t"], tr[f"{other}_inner_race_temperature"], ir.update_rate)
     assert np.max(np.abs(reading - wrong)) > 2 * tol
-
-
-def test_spare_channels_read_zero(bag):
-    data, _ = bag
-    spares = [n for n in data["channels"] if n.startswith("spare")]
-    assert spares
-    for name in spares:
-        assert np.all(data["channels"][name][3] == 0.0), name
 
 
 def test_speed_topic_names_carry_the_speed_of_that_part(bag):
@@ -208,34 +266,35 @@ def test_speed_topic_names_carry_the_speed_of_that_part(bag):
     st = inst.stripe_sensors
     tr = data["truth"]
     names = data["speed"][0][1]
-    assert sorted(names) == sorted(PARTS)
+    assert sorted(names) == sorted(_stripe_parts(inst))
     fs = inst.ni9215.sample_rate
     checked = 0
     for t_u, nm, vel in data["speed"]:
         assert nm == names
         for part, w in zip(nm, vel):
-            n = st.stripes_rotor if part == "rotor" else (
-                st.stripes_inner_race if "inner" in part else st.stripes_intermediate_race)
+            n = _stripes(inst, part)
+            assert w >= 0.0          # every part turns forward: magnitude or signed, >= 0
             w_true = _truth_mean_speed(tr, part, t_u - st.window, t_u)
             pitch_time = 2 * math.pi / n / max(abs(w_true), 1e-9)
             if 3 * pitch_time > st.window or t_u - st.window < tr["t"][0]:
                 continue            # fewer than three edges in the window: the fallbacks apply
             sl = (tr["t"] >= t_u - st.window - 2 * pitch_time) & (tr["t"] <= t_u)
-            alpha = np.max(np.abs(np.gradient(tr[f"{part}_speed"][sl], tr["t"][sl])))
+            alpha = np.max(np.abs(np.gradient(_truth(tr, part, "speed")[sl], tr["t"][sl])))
             tol = alpha * 2 * pitch_time + 2 * abs(w_true) / (fs * (st.window - 2 * pitch_time))
             assert abs(abs(w) - abs(w_true)) <= tol + 1e-6, (part, t_u)
             checked += 1
-    assert checked > 500
+    assert checked > 100 * len(names)
 
 
 @pytest.mark.parametrize("cb", ("left", "right"))
 def test_temperature_topic_of_a_race_carries_its_temperature(bag, cb):
-    """A reading published at update t_u is that race's temperature at t_u, through the sampled
-    analog output: within half an ADC LSB in degC; the other race misses it."""
+    """A reading published at update t_u is that race's temperature at t_u: through the sampled
+    analog output within half an ADC LSB in degC, or exactly (the thermometer's own reading,
+    no lag or resolution here) on the paper's path; the other race misses it."""
     data, inst = bag
     tr = data["truth"]
-    series = data["temps"][f"{cb}_inner_race"]
-    tol = _lsb_in_degc(inst) / 2 + 1e-9
+    series = data["temps"][f"cb_{cb}_inner_race"]
+    tol = (_lsb_in_degc(inst) / 2 if inst.ir_thermometer.through_ni9215 else 0.0) + 1e-9
     expected = np.interp(series[:, 0], tr["t"], tr[f"{cb}_inner_race_temperature"])
     assert np.max(np.abs(series[:, 1] - expected)) <= tol
     other = "right" if cb == "left" else "left"

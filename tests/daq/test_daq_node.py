@@ -130,7 +130,7 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
     assert meta["message_count"] == sum(len(v) for v in msgs.values())
     for topic in ("/amb/truth/signals", "/amb/truth/loop", "/amb/events",
                   "/daq/raw/mod1", "/daq/raw/mod2", "/daq/raw/mod3", "/daq/displacement", "/daq/speed",
-                  "/daq/temperature/left_inner_race", "/amb/truth/joint_states"):
+                  "/daq/temperature/cb_left_inner_race", "/amb/truth/joint_states"):
         assert topic in msgs, topic
     # the per-sample loop topics are not even subscribed to by default (/amb/truth/loop has them)
     assert "/amb/sensor_voltage" not in listed and "/amb/control_current" not in listed
@@ -164,8 +164,8 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
     got = {t: v for t, v in harness.speed}
     for t, m in msgs["/daq/speed"]:
         assert t in got and got[t] == pytest.approx(list(m.velocity))
-        assert list(m.name) == ["rotor", "left_inner_race", "left_intermediate_race", "right_inner_race",
-                                "right_intermediate_race"]
+        assert list(m.name) == ["rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_right_inner_race",
+                                "cb_right_intermediate_race"]
     # and they measure the plant: probe displacement within 1 LSB (20 V / 2^16 over 20 V/mm)
     from amb_plant.truth import COLUMN
     disp = np.vstack([np.asarray(m.data).reshape(-1, 5) for _, m in msgs["/daq/displacement"]])

@@ -159,3 +159,100 @@ def test_instrument_parameter_errors_name_key_value_and_range():
         load_instruments(overrides={"stripe_sensors.stripes_rotor": 2.5})
     with pytest.raises(InstrumentParameterError, match="threshold_V"):
         load_instruments(overrides={"stripe_sensors.threshold_V": 6.0})
+
+
+def _quadrature_run(omega_of_t, theta, fs=100e3, n=8, t_end=0.06, partner=True):
+    """Estimates of a shaft turning by ``theta(t)``, with or without the quadrature partner."""
+    est = EdgeSpeedEstimator(n, fs, 1000.0, 5e-3, 0.1, 2.5)
+    a, b = StripeSensor(n), StripeSensor(n, lag=0.25)
+    t = np.arange(0, int(t_end * fs) + 1) / fs
+    va, vb = a.voltage(theta(t)), b.voltage(theta(t))
+    times, speeds = [], []
+    for i in range(0, t.size, 413):
+        tu, w = est.feed(t[i:i + 413], va[i:i + 413], vb[i:i + 413] if partner else None)
+        times += list(tu)
+        speeds += list(w)
+    return est, np.array(times), np.array(speeds)
+
+
+@pytest.mark.parametrize("omega", [-500.0, 500.0, -1256.6])
+def test_quadrature_pair_gives_the_sign_of_the_speed(omega):
+    """A shaft at constant omega: with the partner a quarter pitch behind, every estimate once two
+    edges are in (t > 3 pitch times) is omega within the quantisation bound, sign included;
+    without the partner it is |omega| (the magnitude the README documents)."""
+    pitch_time = 2 * math.pi / 8 / abs(omega)
+    est, tu, w = _quadrature_run(None, lambda t: omega * t)
+    m = tu > 3 * pitch_time
+    assert m.sum() > 40
+    assert np.all(np.abs(w[m] - omega) <= est.quantisation_bound(omega, 5e-3 - 2 * pitch_time) + 1e-9)
+    est, tu, w = _quadrature_run(None, lambda t: omega * t, partner=False)
+    assert np.all(np.abs(w[m] - abs(omega)) <= est.quantisation_bound(omega, 5e-3 - 2 * pitch_time) + 1e-9)
+
+
+def test_quadrature_sign_follows_a_reversal():
+    """+300 rad/s for 30 ms, then -300 rad/s: the sign flips with the first edge after the
+    reversal, and the estimate is -300 once the window holds only edges of the new sense."""
+    def theta(t):
+        return np.where(t < 0.03, 300.0 * t, 9.0 - 300.0 * (t - 0.03))
+    est, tu, w = _quadrature_run(None, theta, t_end=0.08)
+    assert np.all(w[(tu > 0.01) & (tu < 0.03)] > 0)
+    late = tu > 0.03 + 5e-3 + 3 * (2 * math.pi / 8 / 300.0)
+    assert np.all(np.abs(w[late] + 300.0) <= est.quantisation_bound(300.0, 5e-3 - 2 * 2 * math.pi / 8 / 300.0))
+
+
+def _truth_rows(t, **columns):
+    from amb_plant.truth import COLUMN, TRUTH_COLUMNS
+    rows = np.zeros((t.size, len(TRUTH_COLUMNS)))
+    rows[:, COLUMN["t"]] = t
+    for a in ("x1", "y1", "x2", "y2"):
+        rows[:, COLUMN[f"probe_{a}_voltage"]] = 2.5
+    for cb in ("left", "right"):
+        rows[:, COLUMN[f"{cb}_inner_race_temperature"]] = 20.0
+    for name, values in columns.items():
+        rows[:, COLUMN[name]] = values
+    return rows
+
+
+def test_front_end_signs_speeds_from_its_quadrature_channels(params):
+    """The paper's three sensors as quadrature pairs: a rotor turning backwards at 500 rad/s and
+    a left inner race forwards at 300 rad/s read -500 and +300 on their joint names (edges over
+    5 ms: within 2 % here); the intermediate race at rest reads 0."""
+    from amb_daq.instruments import DaqFrontEnd
+    inst = load_instruments(overrides={"stripe_sensors.on_both_catcher_bearings": False,
+                                       "stripe_sensors.quadrature": True})
+    front = DaqFrontEnd(params, inst)
+    t = np.arange(0, 5001) * 1e-5
+    out = [front.process(_truth_rows(t[i:i + 100], rotor_angle=-500.0 * t[i:i + 100],
+                                     left_inner_race_angle=300.0 * t[i:i + 100]))
+           for i in range(0, t.size, 100)]
+    assert front.speed_names == ("rotor", "cb_left_inner_race", "cb_left_intermediate_race")
+    tu = np.concatenate([o.speed_times for o in out])
+    w = np.vstack([o.speeds for o in out])
+    m = tu > 0.02
+    assert w[m, 0] == pytest.approx(-500.0, rel=0.02)
+    assert w[m, 1] == pytest.approx(300.0, rel=0.02)
+    assert np.all(w[m, 2] == 0.0)
+
+
+def test_signal_path_parameters_are_checked():
+    with pytest.raises(InstrumentParameterError) as e:
+        load_instruments(overrides={"stripe_sensors.quadrature": True})
+    msg = str(e.value)
+    assert "daq.stripe_sensors.quadrature = true needs 16 NI-9215 channels" in msg and "have 12" in msg
+    assert "on_both_catcher_bearings = false" in msg
+    with pytest.raises(InstrumentParameterError, match="through_ni9215 = 'no' has the wrong type: accepted true | false"):
+        load_instruments(overrides={"ir_thermometer.through_ni9215": "no"})
+    with pytest.raises(InstrumentParameterError, match=r"duty_cycle = 0.2 .* accepted \(0.25, 0.75\)"):
+        load_instruments(overrides={"stripe_sensors.on_both_catcher_bearings": False,
+                                    "stripe_sensors.quadrature": True, "stripe_sensors.duty_cycle": 0.2})
+
+
+def test_probe_chain_has_no_output_range(params):
+    """Documented absence (README, daq_node/README.md): a journal 138 um towards a probe reads
+    (125 - 138) um x 20 V/mm = -0.26 V, below eq. 1's 0 V floor; the NI-9215 passes it (its
+    range is +-10 V) and the conversion returns the true displacement within one LSB."""
+    from amb_plant.sensors import EddyCurrentProbes
+    v = EddyCurrentProbes.from_params(params, 1e-5).ideal_voltage(-138e-6)
+    assert v == pytest.approx(-0.26)
+    q = NI9215(10.0, 16).sample(v)
+    assert ProbeConversion(params).displacement(q) == pytest.approx(-138e-6, abs=(20 / 65536) / 20e3)

@@ -135,7 +135,13 @@ thermal:
   drag_heat_share_to_inner_race: 0.5
 
 # Instruments of the rig's DAQ (daq_node; loaded and validated by amb_daq.params). The probes
-# themselves are the plant's `probe:` section: one probe signal feeds controller and DAQ.
+# themselves are the plant's `probe:` section: one probe signal feeds controller and DAQ (it has
+# no output range: below the 0 V floor of eq. 1, i.e. a journal more than 125 um towards a probe,
+# the volts go negative instead of clipping).
+# The paper's signal path (section 4, Fig. 10): eddy-current probes, a fibre sensor on the shaft
+# and two on "the inner and intermediate races" (t_bi1, t_bo1: the left CB), IR thermometers for
+# the inner races; three NI-9215 boards "collect all the sensor signals except the temperature
+# signals". The paper's layout is `on_both_catcher_bearings: false` with `through_ni9215: false`.
 daq:
   ni9215:
     # Three NI-9215 boards, 4 simultaneously sampled channels each, +-10 V, 16 bit, <= 100 kS/s/ch.
@@ -149,7 +155,7 @@ daq:
     frame_period_ms: 1.0             # ASSUMPTION: one raw frame (batch) per board per 1 ms
 
   stripe_sensors:
-    # Fiber-optic reflective sensors reading black/white stripes; their 0/5 V pulse output is an
+    # Fibre-optic reflective sensors reading black/white stripes; their 0/5 V pulse output is an
     # NI-9215 channel, and the speed is computed from the sampled edges as a LabVIEW loop would.
     stripes_rotor: 8                 # ASSUMPTION: stripes per turn on the shaft
     stripes_inner_race: 8            # ASSUMPTION: stripes per turn on each inner race
@@ -160,6 +166,17 @@ daq:
     update_rate_hz: 1000.0           # ASSUMPTION: speed published every 1 ms (sim time)
     window_ms: 5.0                   # ASSUMPTION: speed = edges counted over the last 5 ms ...
     timeout_ms: 100.0                # ... or from the last two edges; 0 rad/s after 100 ms without one
+    # ASSUMPTION (sensor count): the paper reads the rotor and one CB's inner and intermediate
+    # race (three fibre sensors). The emulation puts one on each race of both CBs as well (five),
+    # so that both CBs can be compared with the truth. false = the paper's three (rotor, left inner
+    # race, left intermediate race); /daq/speed then names only those.
+    on_both_catcher_bearings: true
+    # ASSUMPTION (direction): the paper's fibre sensors read one stripe track, which gives the
+    # speed but not its sense: /daq/speed velocities are magnitudes (>= 0). true = a second sensor
+    # a quarter stripe pitch behind each (a quadrature pair, two channels per sensor; needs
+    # 0.25 < duty_cycle < 0.75), and the velocities are signed. Two channels for each of five
+    # sensors do not fit the 12 channels: quadrature needs on_both_catcher_bearings: false.
+    quadrature: false
 
   ir_thermometer:
     # Infrared thermometer on each inner race, driven by the plant's lumped thermal model.
@@ -170,6 +187,11 @@ daq:
     update_rate_hz: 100.0            # ASSUMPTION: reading refreshed (and published) at 100 Hz
     output_low_C: 0.0                # analog output 0 V at this temperature ...
     output_high_C: 100.0             # ... 10 V at this one (linear, sampled by an NI-9215 channel)
+    # ASSUMPTION (signal path): the emulation samples the thermometers' analog outputs on NI-9215
+    # channels and converts the volts back to degC (the ADC's LSB adds 1.5 mK). false = the paper's
+    # path: its boards collect every signal except the temperatures; /daq/temperature then carries
+    # the thermometers' own readings and their channels are spare.
+    through_ni9215: true
 
 simulation:
   relative_tolerance: 1.0e-6         # integrator error control (rtol)
