@@ -108,7 +108,7 @@ def _stripes(inst, part):
 
 
 def test_joint_names_are_the_plants():
-    from sim_node.lockstep import JOINT_NAMES
+    from amb_ros.lockstep import JOINT_NAMES
     assert tuple(JOINT_NAMES) == PARTS
 
 
