@@ -63,33 +63,53 @@ def _cb_extrapolation(run):
     return d[:, 0], xm - r * dx, ym - r * dy, xm + r * dx, ym + r * dy
 
 
+def _speed_window(run) -> float:
+    """The stripe sensors' counting window (s) the bag was recorded with: the truth's speeds are
+    averaged over the same window for t_bi (one definition for truth and sensors)."""
+    try:
+        return float(json.loads(run.custom["instruments"])["stripe_sensors.window_ms"]) * 1e-3
+    except (KeyError, TypeError, ValueError):
+        return M.SPEED_WINDOW_S
+
+
+def analysis_window(run) -> tuple[float, float, str]:
+    """(t_cut, end of the analysis, why it ends there): the first restore or next cut after the
+    cut, or the end of the truth record (sim time, s)."""
+    t_cut = run.t_cut
+    ends = [run.col("t")[-1]] if run.truth is not None and run.truth.shape[0] else []
+    if run.speed_t is not None and len(run.speed_t):
+        ends.append(run.speed_t[-1])
+    record_end = max(ends) if ends else t_cut
+    t_end, reason = M.analysis_end(run.events, t_cut, record_end)
+    return t_cut, t_end, reason
+
+
 def run_metrics(run) -> dict:
-    """Simulation metrics (truth) and instrument metrics (DAQ) of one run."""
+    """Simulation metrics (truth) and instrument metrics (DAQ) of one run, over the analysis
+    window (cut to first restore / next cut / end of record)."""
     rr, rb = _geometry(run)
     t_cut = run.t_cut
     out = {"name": run.name, "bag": run.path, "catcher": run.catcher, "t_cut_s": t_cut}
-    if run.truth is not None and run.truth.shape[0] and not math.isnan(t_cut):
-        out["sim"] = M.drop_metrics(run.col("t"), run.columns, t_cut, rr, rb, cb=CB)
+    if math.isnan(t_cut):
+        out.update(sim={}, daq={}, loop=loop_record(run))
+        return out
+    _, t_end, reason = analysis_window(run)
+    out.update(analysis_end_s=t_end, analysis_end_reason=reason)
+    if run.truth is not None and run.truth.shape[0]:
+        out["sim"] = M.drop_metrics(run.col("t"), run.columns, t_cut, rr, rb, cb=CB, t_end=t_end,
+                                    end_reason=reason, speed_window=_speed_window(run))
+        out["record_after_cut_s"] = out["sim"]["record_after_cut_s"]
+        out["analysed_after_cut_s"] = out["sim"]["analysed_after_cut_s"]
     else:
         out["sim"] = {}
-    daq = {}
-    if run.speed is not None and run.speed.shape[0] and not math.isnan(t_cut):
-        names = run.speed_names
-        w = {n: run.speed[:, i] for i, n in enumerate(names)}
-        st = run.speed_t
-        daq["inner_race_spin_up_s"] = M.inner_race_spin_up_time(st, w["rotor"], w[f"cb_{CB}_inner_race"], t_cut, rr, rb)
-        daq["intermediate_race_spin_up_s"] = M.intermediate_race_spin_up_time(
-            st, w[f"cb_{CB}_intermediate_race"], t_cut)
-        daq["intermediate_to_inner_speed_ratio"] = M.speed_ratio(st, w[f"cb_{CB}_intermediate_race"],
-                                                                 w[f"cb_{CB}_inner_race"])
-    key = f"cb_{CB}_inner_race"
-    if key in run.temperature and not math.isnan(t_cut):
-        tt, temp = run.temperature[key]
-        daq["max_temperature_rise_K"] = M.max_temperature_rise(tt, temp, t_cut)
+    speed = None
+    if run.speed is not None and run.speed.shape[0]:
+        speed = (run.speed_t, {n: run.speed[:, i] for i, n in enumerate(run.speed_names)})
     ext = _cb_extrapolation(run)
-    if ext is not None and not math.isnan(t_cut):
-        daq["peak_journal_radius_m"] = M.peak_journal_radius(ext[0], ext[1], ext[2], t_cut)
-    out["daq"] = daq
+    out["daq"] = M.instrument_metrics(t_cut, t_end, reason, speed=speed,
+                                      temperature=run.temperature.get(f"cb_{CB}_inner_race"),
+                                      cb_plane=None if ext is None else ext[:3], journal_radius=rr,
+                                      bore_radius=rb, cb=CB)
     out["loop"] = loop_record(run)
     return out
 
@@ -119,6 +139,15 @@ def _rel(run, t):
     return np.asarray(t) - run.t_cut
 
 
+def _mark_end(ax, run):
+    """A vertical line where the analysis of the cut ends, when that is before the record's end."""
+    t_cut, t_end, reason = analysis_window(run)
+    if reason != M.END_OF_RECORD:
+        ax.axvline(t_end - t_cut, color="0.4", ls=":", lw=1)
+        ax.annotate(f"{run.catcher.upper()} analysis ends ({reason})", (t_end - t_cut, 0.98), rotation=90,
+                    xycoords=("data", "axes fraction"), va="top", ha="right", fontsize=6, color="0.3")
+
+
 def fig_orbit(runs, out: Path):
     plt = _plt()
     fig, axes = plt.subplots(1, len(runs), figsize=(5.2 * len(runs), 5), squeeze=False)
@@ -127,14 +156,15 @@ def fig_orbit(runs, out: Path):
         c_um = (rb - rr) * 1e6
         th = np.linspace(0, 2 * np.pi, 361)
         ax.plot(c_um * np.cos(th), c_um * np.sin(th), "k--", lw=1, label=f"clearance {c_um:.0f} um")
+        t_cut, t_end, _ = analysis_window(run)
         tr = _rel(run, run.col("t"))
-        m = (tr >= 0) & (tr <= 0.2)
+        m = (tr >= 0) & (tr <= min(0.2, t_end - t_cut))
         ax.plot(run.col(f"{CB}_journal_x")[m] * 1e6, run.col(f"{CB}_journal_y")[m] * 1e6, lw=0.6,
                 label="journal (truth)")
         ext = _cb_extrapolation(run)
         if ext is not None:
             te = _rel(run, ext[0])
-            me = (te >= 0) & (te <= 0.2)
+            me = (te >= 0) & (te <= min(0.2, t_end - t_cut))
             ax.plot(ext[1][me] * 1e6, ext[2][me] * 1e6, lw=0.4, alpha=0.7, label="from probes (DAQ)")
         ax.set_aspect("equal")
         lim = 1.25 * c_um
@@ -142,7 +172,7 @@ def fig_orbit(runs, out: Path):
         ax.set_ylim(-lim, lim)
         ax.set_xlabel("x (um)")
         ax.set_ylabel("y (um)")
-        ax.set_title(f"{run.catcher.upper()}: journal orbit, {CB} CB, 0-0.2 s")
+        ax.set_title(f"{run.catcher.upper()}: journal orbit, {CB} CB, 0-{min(0.2, t_end - t_cut):.3g} s")
         ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
@@ -157,6 +187,7 @@ def _overlay(runs, out: Path, series, ylabel, title, t_end=None, scale=1.0):
             tr = _rel(run, t)
             m = tr >= -0.005 if t_end is None else (tr >= -0.005) & (tr <= t_end)
             ax.plot(tr[m], np.asarray(y)[m] * scale, style, lw=0.9, label=f"{run.catcher.upper()} {label}")
+        _mark_end(ax, run)
     ax.set_xlabel("time after power cut (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -186,8 +217,11 @@ def fig_speeds(runs, out):
             ms = ts >= -0.005
             for name, lab in (("rotor", "rotor"), (f"cb_{CB}_inner_race", "inner race"),
                               (f"cb_{CB}_intermediate_race", "intermediate race")):
+                if name not in run.speed_names:
+                    continue
                 i = run.speed_names.index(name)
                 ax.plot(ts[ms], run.speed[ms, i], ".", ms=1.5, label=f"{lab} (stripe sensor)")
+        _mark_end(ax, run)
         ax.set_xlabel("time after power cut (s)")
         ax.set_ylabel("speed (rad/s)")
         ax.set_title(f"{run.catcher.upper()}: speeds, {CB} CB")
@@ -252,12 +286,28 @@ PAPER_TEXT = {
 }
 
 
-def _fmt(key, v):
+def _fmt(key, v, reason=None):
     if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "n/a"
+        return f"n/a ({reason})" if reason else "n/a"
     if key.endswith("_m"):
         return f"{v * 1e6:.1f}"
     return f"{v:.4g}"
+
+
+def _cell(result, src, key):
+    part = result.get(src) or {}
+    return _fmt(key, part.get(key), (part.get("not_covered") or {}).get(key))
+
+
+def _record_text(r) -> str:
+    """How much of the drop a run's bag holds and how much is analysed."""
+    if "record_after_cut_s" not in r:
+        return "no truth record after the cut"
+    text = f"record {r['record_after_cut_s']:.3f} s after the cut"
+    if r.get("analysis_end_reason", M.END_OF_RECORD) != M.END_OF_RECORD:
+        text += (f", analysed to {r['analysed_after_cut_s']:.3f} s ({r['analysis_end_reason']} at "
+                 f"t = {r['analysis_end_s']:.4f} s)")
+    return text
 
 
 def summary_markdown(results, pair) -> str:
@@ -267,9 +317,11 @@ def summary_markdown(results, pair) -> str:
         held = (f"; control loop: {loop['samples']} samples k {loop['k_first']}..{loop['k_last']}"
                 f"{'' if loop['complete'] else ' (GAPS)'}") if loop.get("samples") else ""
         lines.append(f"- **{r['name']}** ({r['catcher'].upper()}), bag `{r['bag']}`, power cut at "
-                     f"t = {r['t_cut_s']:.4f} s (sim time){held}")
-    lines += ["", "Metrics of the left catcher bearing, times after the power cut. *sim*: the plant's "
-              "truth topic; *daq*: the emulated instruments (stripe sensors, IR thermometer, probes).", ""]
+                     f"t = {r['t_cut_s']:.4f} s (sim time); {_record_text(r)}{held}")
+    lines += ["", "Metrics of the left catcher bearing, times after the power cut, over the analysed record "
+              "(up to the first restore or next cut). *sim*: the plant's truth topic; *daq*: the emulated "
+              "instruments (stripe sensors, IR thermometer, probes). n/a: the analysed record does not "
+              "cover the metric's window, or the quantity does not occur (reason given).", ""]
     if pair:
         d, s = pair
         lines += ["| metric | source | DDCB | SDCB | DDCB/SDCB | paper |",
@@ -279,16 +331,19 @@ def summary_markdown(results, pair) -> str:
             ratio = (a / b) if (a is not None and b not in (None, 0) and not math.isnan(a) and not math.isnan(b)) \
                 else math.nan
             paper = PAPER_TEXT.get((key, src), "")
-            lines.append(f"| {label} | {src} | {_fmt(key, a)} | {_fmt(key, b)} | "
+            lines.append(f"| {label} | {src} | {_cell(d, src, key)} | {_cell(s, src, key)} | "
                          f"{'n/a' if math.isnan(ratio) else f'{ratio:.3f}'} | {paper} |")
     else:
         cols = " | ".join(r["name"] for r in results)
         lines += [f"| metric | source | {cols} | paper |", "|---|---|" + "---|" * len(results) + "---|"]
         for key, label, src in ROWS:
-            vals = " | ".join(_fmt(key, r[src].get(key)) for r in results)
+            vals = " | ".join(_cell(r, src, key) for r in results)
             paper = PAPER_TEXT.get((key, src), "")
             lines.append(f"| {label} | {src} | {vals} | {paper} |")
-    lines += ["", "Figures: " + ", ".join(f"[{f}]({f})" for f in FIGURES), ""]
+    lines += ["", "t_bi: the first time from which R_b w_bi stays within "
+              f"{M.SPINUP_BAND:.0%} of R_r w for {M.SPINUP_HOLD_S * 1e3:g} ms, both averaged over the stripe "
+              "sensors' window (the truth's speeds averaged the same way). Heat at 0.2 s: E(t_cut + 0.2 s) - "
+              "E(t_cut).", "", "Figures: " + ", ".join(f"[{f}]({f})" for f in FIGURES), ""]
     return "\n".join(lines)
 
 

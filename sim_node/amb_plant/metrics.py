@@ -26,9 +26,53 @@ PAPER = {
 }
 
 
+#: The inner-race spin-up time t_bi is read on speeds averaged over this trailing window (s):
+#: the stripe sensors' counting window (``daq.stripe_sensors.window_ms``, 5 ms), so that the
+#: truth and the sensors are held to one definition (the sensors cannot resolve less).
+SPEED_WINDOW_S = 5e-3
+#: t_bi band: the race's surface speed within this fraction of the journal's. After the spin-up
+#: the journal still bounces, and in each flight the Palmgren drag of the two 61801s (~4 mN m at
+#: 1200 rad/s on J_bi = 0.16 kg mm^2, ~2 % per ms) slows the race: the 5 ms mean slip swings
+#: between 0 and 10-12 % for ~0.1 s (DDCB and SDCB, seeds 0-3). A band inside those swings times
+#: the end of the bouncing (0.04-0.33 s, seed by seed), not the spin-up; 10 % lies at their top.
+#: The friction-driven ramp before it falls by ~3 %/ms, so the band reads the spin-up ~3 ms
+#: before the mean slip first reaches zero (and the window's mean lags the speed by ~2.5 ms).
+SPINUP_BAND = 0.10
+#: ... and it must stay in the band this long (s): an impact that briefly matches the speeds is
+#: not counted. Between 5 and 40 ms the result does not move on those runs.
+SPINUP_HOLD_S = 0.02
+
+
 def _first_time(t, condition):
     idx = np.flatnonzero(condition)
     return float(t[idx[0]]) if idx.size else None
+
+
+def trailing_mean(t, values, window):
+    """Mean of ``values`` over [t - window, t] at every sample time t (trapezoidal integral of
+    the samples); nan where the record does not reach a whole window back. window 0: unchanged."""
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if window <= 0 or t.size == 0:
+        return v.copy()
+    area = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
+    start = t - window
+    out = (area - np.interp(start, t, area)) / window
+    out[start < t[0] - 1e-12] = np.nan
+    return out
+
+
+def first_sustained(t, condition, hold, t0=0.0):
+    """First sample time t_i >= t0 from which ``condition`` holds at every sample up to
+    t_i + hold, which must lie inside the record; None if there is none."""
+    t = np.asarray(t, dtype=float)
+    ok = np.asarray(condition, dtype=bool)
+    if t.size == 0:
+        return None
+    # time of the first failing sample at or after each sample
+    next_bad = np.minimum.accumulate(np.where(ok, np.inf, t)[::-1])[::-1]
+    start = ok & (t >= t0) & (next_bad > t + hold) & (t + hold <= t[-1] + 1e-12)
+    return _first_time(t, start)
 
 
 def peak(t, values, t0=0.0, t1=math.inf):
@@ -48,11 +92,18 @@ def orbit_angular_range_deg(t, x, y, in_contact, t0=0.0, t1=0.2):
     return float(360.0 - gaps.max())
 
 
-def inner_race_spinup_time(t, rotor_speed, inner_race_speed, journal_radius, bore_radius, tol=0.01):
-    """First time the inner race's surface speed R_b w_bi is within ``tol`` of the journal's R_r w."""
-    journal = journal_radius * rotor_speed
-    race = bore_radius * inner_race_speed
-    return _first_time(t, (t >= 0) & (np.abs(journal - race) <= tol * np.abs(journal)))
+def inner_race_spinup_time(t, rotor_speed, inner_race_speed, journal_radius, bore_radius, band=SPINUP_BAND,
+                           hold=SPINUP_HOLD_S, window=SPEED_WINDOW_S):
+    """Inner-race spin-up time t_bi (s after the cut, t = 0): the first time from which the race's
+    surface speed R_b w_bi stays within ``band`` of the journal's R_r w for ``hold`` seconds,
+    both speeds averaged over the trailing ``window`` (pass window=0 for speeds that already are
+    such means, e.g. the stripe sensors'). None if that does not happen within the record."""
+    t = np.asarray(t, dtype=float)
+    journal = journal_radius * trailing_mean(t, rotor_speed, window)
+    race = bore_radius * trailing_mean(t, inner_race_speed, window)
+    with np.errstate(invalid="ignore"):
+        inside = np.abs(journal - race) <= band * np.abs(journal)
+    return first_sustained(t, inside, hold)
 
 
 def intermediate_spinup_time_and_ratio(t, inner_race_speed, mid_race_speed, window=0.1, level=0.95):
@@ -77,11 +128,21 @@ def value_at(t, values, when):
     return float(np.interp(when, t, values))
 
 
+def energy_since_cut(t, energy, when):
+    """E(when) - E(0): the heat made since this cut (t = 0), not since the plant session started
+    (the heat states E_r, E_b of eq. 23 run on through restores and earlier drops). None when the
+    record does not hold both instants."""
+    e1, e0 = value_at(t, energy, when), value_at(t, energy, 0.0)
+    return None if e1 is None or e0 is None else e1 - e0
+
+
 def drop_summary(t_rel, truth, params, catcher, cb="left"):
     """The physics keys of amb-drop's JSON summary, for one catcher bearing (default left).
 
-    ``t_rel``: times after the cut (s); ``truth``: rows of TRUTH_COLUMNS.
+    ``t_rel``: times after the cut (s); ``truth``: rows of TRUTH_COLUMNS (rows before the cut
+    are used where a definition looks back: the speed window of t_bi, E at the cut).
     """
+    t_all = np.asarray(t_rel, dtype=float)
     after = t_rel >= 0
     t = t_rel[after]
     rows = truth[after]
@@ -99,12 +160,13 @@ def drop_summary(t_rel, truth, params, catcher, cb="left"):
         f"peak_contact_force_{cb}_N": peak(t, fn, 0.0, 0.2),
         f"peak_journal_radius_{cb}_m": peak(t, radius, 0.01),
         f"orbit_angular_range_{cb}_deg": orbit_angular_range_deg(t, jx, jy, fn > 0.0),
-        "t_inner_race_spinup_s": inner_race_spinup_time(t, rotor_speed, inner, params.rotor.journal_radius,
-                                                        params.contact.bore_radius),
+        "t_inner_race_spinup_s": inner_race_spinup_time(t_all, truth[:, COLUMN["rotor_speed"]],
+                                                        truth[:, COLUMN[f"{cb}_inner_race_speed"]],
+                                                        params.rotor.journal_radius, params.contact.bore_radius),
         "t_intermediate_race_spinup_s": t_bo,
         "intermediate_to_inner_speed_ratio": ratio,
-        f"rub_heat_{cb}_J_0p2s": value_at(t, rows[:, COLUMN[f"{cb}_rub_heat"]], 0.2),
-        f"bearing_heat_{cb}_J_0p2s": value_at(t, rows[:, COLUMN[f"{cb}_bearing_heat"]], 0.2),
+        f"rub_heat_{cb}_J_0p2s": energy_since_cut(t_all, truth[:, COLUMN[f"{cb}_rub_heat"]], 0.2),
+        f"bearing_heat_{cb}_J_0p2s": energy_since_cut(t_all, truth[:, COLUMN[f"{cb}_bearing_heat"]], 0.2),
         "rotor_speed_end_hz": float(rotor_speed[-1] / (2 * math.pi)) if rotor_speed.size else None,
     }
 

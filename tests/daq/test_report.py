@@ -37,6 +37,25 @@ def _truth_from_bag(bag):
     return {c: a[:, i] for i, c in enumerate(cols)}, t_cut
 
 
+def _spin_up(col, t_cut, params, window=5e-3, band=0.10, hold=0.02):
+    """t_bi from the bag's truth by another route than amb_plant.metrics: the 5 ms mean speeds as
+    angle travelled / 5 ms (the truth's angle columns, what a stripe sensor counts), then the
+    first row from which the surface speeds stay within 10 % for 20 ms, by a plain loop."""
+    t = col["t"]
+    mean = {}
+    for name in ("rotor", "left_inner_race"):
+        angle = col[f"{name}_angle"]
+        mean[name] = (angle - np.interp(t - window, t, angle)) / window
+    journal = params.rotor.journal_radius * mean["rotor"]
+    race = params.contact.bore_radius * mean["left_inner_race"]
+    inside = (np.abs(journal - race) <= band * np.abs(journal)) & (t - window >= t[0])
+    for i in np.flatnonzero((t >= t_cut) & inside):
+        stop = np.searchsorted(t, t[i] + hold, side="right")
+        if t[i] + hold <= t[-1] and inside[i:stop].all():
+            return t[i] - t_cut
+    return None
+
+
 def test_report_figures_and_summary_recomputed_from_the_bag(bags, tmp_path, params):
     ddcb, sdcb = bags
     out = tmp_path / "report"
@@ -62,14 +81,12 @@ def test_report_figures_and_summary_recomputed_from_the_bag(bags, tmp_path, para
         after = t >= t_cut + 0.01
         assert s["peak_journal_radius_m"] == pytest.approx(
             np.hypot(col["left_journal_x"], col["left_journal_y"])[after].max())
-        assert s["rub_heat_0_2s_J"] == pytest.approx(np.interp(t_cut + 0.2, t, col["left_rub_heat"]))
-        assert s["bearing_heat_0_2s_J"] == pytest.approx(np.interp(t_cut + 0.2, t, col["left_bearing_heat"]))
+        for name in ("rub", "bearing"):       # heat of this drop: E(t_cut + 0.2) - E(t_cut)
+            e = col[f"left_{name}_heat"]
+            assert s[f"{name}_heat_0_2s_J"] == pytest.approx(np.interp(t_cut + 0.2, t, e) - np.interp(t_cut, t, e))
         T = col["left_inner_race_temperature"]
         assert s["max_temperature_rise_K"] == pytest.approx(T[t >= t_cut].max() - np.interp(t_cut, t, T))
-        ok = params.contact.bore_radius * col["left_inner_race_speed"] >= \
-            0.99 * params.rotor.journal_radius * col["rotor_speed"]
-        first = t[(t >= t_cut) & ok][0] - t_cut
-        assert s["inner_race_spin_up_s"] == pytest.approx(first)
+        assert s["inner_race_spin_up_s"] == pytest.approx(_spin_up(col, t_cut, params), abs=1.5e-5)
         tail = t >= t[-1] - 0.1
         ratio = col["left_intermediate_race_speed"][tail].mean() / col["left_inner_race_speed"][tail].mean()
         if cb == "sdcb":
@@ -82,3 +99,31 @@ def test_report_figures_and_summary_recomputed_from_the_bag(bags, tmp_path, para
     # the DAQ side exists and is close to the plant for quantities it measures directly
     assert runs["ddcb"]["daq"]["peak_journal_radius_m"] == pytest.approx(
         runs["ddcb"]["sim"]["peak_journal_radius_m"], rel=0.02)
+    assert "record 0.250 s after the cut" in md
+
+
+def test_spin_up_time_agrees_between_truth_and_stripe_sensors(bags, tmp_path, instruments):
+    """One definition for both (5 ms mean speeds, 10 % band held 20 ms). What separates them: the
+    sensors update every 1 ms (their t_bi is up to 1 ms late) and their edges span the window
+    short by up to one stripe pitch at each end, which moves the mean's centre by up to a pitch
+    time (2 pi / 8 stripes / ~1200 rad/s = 0.65 ms) for each part; on the slip ramp a time
+    shift moves the crossing by the same time. Tolerance 1 ms + 2 x 0.65 ms = 2.3 ms, and the
+    DDCB/SDCB ratio within 2 x 2.3 ms / 35 ms = 0.13. (The old first entry into a 1 % band of the
+    instantaneous speed gave 0.037 s from the truth and 0.046 s from the sensors on the demo-like
+    DDCB drop; measured now: within 0.8 ms on seeds 0-3 of both catchers.)"""
+    ddcb, sdcb = bags
+    out = tmp_path / "report"
+    res = subprocess.run([str(Path(sys.executable).with_name("amb-analyze")), ddcb, "--compare", sdcb,
+                          "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    runs = {r["catcher"]: r for r in json.loads((out / "summary.json").read_text())["runs"]}
+    st = instruments.stripe_sensors
+    pitch_time = 2 * np.pi / min(st.stripes_rotor, st.stripes_inner_race) / 1200.0
+    tol = 1.0 / st.update_rate + 2 * pitch_time
+    for cb in ("ddcb", "sdcb"):
+        sim, daq = runs[cb]["sim"]["inner_race_spin_up_s"], runs[cb]["daq"]["inner_race_spin_up_s"]
+        assert 0.02 < sim < 0.06
+        assert abs(sim - daq) <= tol, (cb, sim, daq)
+    sim_ratio = runs["ddcb"]["sim"]["inner_race_spin_up_s"] / runs["sdcb"]["sim"]["inner_race_spin_up_s"]
+    daq_ratio = runs["ddcb"]["daq"]["inner_race_spin_up_s"] / runs["sdcb"]["daq"]["inner_race_spin_up_s"]
+    assert abs(sim_ratio - daq_ratio) <= 2 * tol / 0.035
