@@ -10,9 +10,13 @@ rosbags and Foxglove open it:
   QoS mappings, every key present) and ``topic_type_hash``;
 - messages are CDR bytes (serialized by rclpy or rosbags, never here), log and publish time in
   sim time (ns);
+- messages in log-time order in the file (a strict reader, ``mcap doctor --strict-message-order``):
+  the writer holds the last ``reorder_window`` s of log time (at most ``reorder_wall_time`` s of
+  wall time) back and writes the oldest first (:class:`BagWriter`);
 - chunked, zstd-compressed; a chunk is closed after ``chunk_duration`` of sim time (or
   ``chunk_wall_time`` of wall time, or ``chunk_size`` bytes) and flushed to the OS, so a killed
-  recorder loses at most the chunk in memory (``amb-bag-repair`` rebuilds the rest);
+  recorder loses at most the chunk in memory and the messages held for ordering
+  (``amb-bag-repair`` rebuilds the rest);
 - a metadata record ``amb_bench`` (run information, written first) and, on close, the
   ``rosbag2`` record with ``serialized_metadata``; then ``metadata.yaml``.
 
@@ -22,7 +26,9 @@ file-size limit) into a stopped recording whose data on disk is salvaged into a 
 """
 from __future__ import annotations
 
+import collections
 import errno
+import heapq
 import os
 import queue
 import threading
@@ -31,33 +37,16 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-import yaml
 from mcap.writer import CompressionType, Writer
+from rosbags.typesys import Stores, get_typestore
 
-ROS_DISTRO = "jazzy"
-METADATA_VERSION = 9
-INFINITE = {"sec": 9223372036, "nsec": 854775807}   # RMW_DURATION_INFINITE as recorded by rosbag2
-AMB_METADATA = "amb_bench"
-
-
-def qos_profile(reliability="reliable", durability="volatile", history="keep_last", depth=10):
-    """One offered QoS profile as rosbag2 (metadata v9) writes it: every key present."""
-    return {
-        "history": history,
-        "depth": int(depth),
-        "reliability": reliability,
-        "durability": durability,
-        "deadline": dict(INFINITE),
-        "lifespan": dict(INFINITE),
-        "liveliness": "automatic",
-        "liveliness_lease_duration": dict(INFINITE),
-        "avoid_ros_namespace_conventions": False,
-    }
+from .bagmeta import (AMB_METADATA, INFINITE, METADATA_VERSION, ROS_DISTRO, TopicInfo,  # noqa: F401 (re-exported)
+                      bag_metadata, dump_yaml, qos_profile, write_metadata_yaml)
+from .repair import repair_bag
 
 
 @lru_cache(maxsize=1)
 def typestore():
-    from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -69,57 +58,6 @@ def message_definition(msgtype: str) -> tuple[str, str]:
     return text, ts.hash_rihs01(msgtype)
 
 
-def dump_yaml(data) -> str:
-    return yaml.safe_dump(data, default_flow_style=False, sort_keys=False, width=1 << 16)
-
-
-@dataclass
-class TopicInfo:
-    name: str
-    msgtype: str
-    qos: list
-    type_hash: str
-    channel_id: int
-    count: int = 0
-
-
-def bag_metadata(name: str, topics: list[TopicInfo], start_ns: int, end_ns: int,
-                 custom_data: dict | None) -> dict:
-    """The rosbag2_bagfile_information mapping (metadata.yaml v9) of a one-file MCAP bag."""
-    count = sum(t.count for t in topics)
-    if count == 0:
-        start_ns = end_ns = 0
-    duration = max(0, end_ns - start_ns)
-    fname = f"{name}_0.mcap"
-    return {
-        "version": METADATA_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": int(duration)},
-        "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
-        "message_count": int(count),
-        "topics_with_message_count": [
-            {"topic_metadata": {"name": t.name, "type": t.msgtype, "serialization_format": "cdr",
-                                "offered_qos_profiles": t.qos, "type_description_hash": t.type_hash},
-             "message_count": int(t.count)}
-            for t in topics],
-        "compression_format": "",
-        "compression_mode": "",
-        "relative_file_paths": [fname],
-        "files": [{"path": fname, "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
-                   "duration": {"nanoseconds": int(duration)}, "message_count": int(count)}],
-        "custom_data": {str(k): str(v) for k, v in (custom_data or {}).items()},
-        "ros_distro": ROS_DISTRO,
-    }
-
-
-def write_metadata_yaml(bag_dir: Path, info: dict) -> None:
-    """metadata.yaml, atomically (write a temporary file, then rename)."""
-    path = Path(bag_dir) / "metadata.yaml"
-    tmp = path.with_suffix(".yaml.tmp")
-    tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}))
-    os.replace(tmp, path)
-
-
 class BagError(RuntimeError):
     """A bag cannot be created or written."""
 
@@ -128,11 +66,23 @@ class BagWriter:
     """Synchronous writer of one rosbag2-layout MCAP bag in ``bag_dir`` (created, must not exist).
 
     Times are integers in ns (sim time). ``custom_data`` (str -> str) goes into metadata.yaml
-    and the ``amb_bench`` metadata record.
+    and the ``amb_bench`` metadata record; :meth:`close` may add keys known only at the end.
+
+    **Log-time order.** Messages reach a recorder in their topics' own order (a truth batch's
+    log time is its last row, the DAQ frames cut from it end earlier; an event can arrive tens of
+    ms of sim time after the samples of its instant), but a strict MCAP reader wants the file in
+    log-time order. The writer therefore holds messages back in a heap and writes the oldest once
+    they are ``reorder_window`` s of log time older than the newest message seen, or have been
+    held ``reorder_wall_time`` s of wall time (so a stalled stream is still written out). A
+    message older than one already written (it arrived after its hold) is written at the log time
+    of the last written message - the time the recorder logged it - with its own time kept as
+    publish time, and counted in ``late``. :meth:`flush` and :meth:`close` write everything held.
+    A killed recorder thus loses at most the open chunk and the held messages.
     """
 
     def __init__(self, bag_dir, chunk_duration=0.2, chunk_wall_time=1.0, chunk_size=4 << 20,
-                 compression="zstd", custom_data=None, reserve_bytes=256 << 10):
+                 compression="zstd", custom_data=None, reserve_bytes=256 << 10, reorder_window=0.1,
+                 reorder_wall_time=0.5):
         self.dir = Path(bag_dir)
         self.name = self.dir.name
         try:
@@ -167,6 +117,14 @@ class BagWriter:
         self.chunk_wall_time = float(chunk_wall_time)
         self._chunk_t0 = None
         self._chunk_wall0 = time.monotonic()
+        self.reorder_ns = int(round(reorder_window * 1e9))
+        self.reorder_wall_time = float(reorder_wall_time)
+        self._held: list = []                    # heap of (log time, arrival no., topic, data, publish time)
+        self._arrivals: collections.deque = collections.deque()   # (wall time, log time) in arrival order
+        self._arrival_no = 0
+        self._newest_ns = None
+        self._last_written_ns = None
+        self.late = 0
         self.start_ns = None
         self.end_ns = None
         self.message_count = 0
@@ -188,17 +146,57 @@ class BagWriter:
         return info
 
     def write(self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: int | None = None):
-        info = self.topics[topic]
+        """Take a message (its topic added before); it reaches the file in log-time order."""
+        if topic not in self.topics:
+            raise KeyError(f"topic {topic} was not added to the bag")
         log_time_ns = int(log_time_ns)
+        now = time.monotonic()
+        heapq.heappush(self._held, (log_time_ns, self._arrival_no, topic, data, publish_time_ns))
+        self._arrival_no += 1
+        self._arrivals.append((now, log_time_ns))
+        if self._newest_ns is None or log_time_ns > self._newest_ns:
+            self._newest_ns = log_time_ns
+        self._release(self._newest_ns - self.reorder_ns)
+        self._release_waited(now)
+
+    def tick(self):
+        """Write what has been held past ``reorder_wall_time`` and close a chunk older than
+        ``chunk_wall_time``: called by :class:`BagRecorder` when no message came for a while."""
+        now = time.monotonic()
+        self._release_waited(now)
+        if self._chunk_t0 is not None and now - self._chunk_wall0 >= self.chunk_wall_time:
+            self._close_chunk()
+
+    def _release_waited(self, now):
+        upto = None
+        arrivals = self._arrivals
+        while arrivals and now - arrivals[0][0] >= self.reorder_wall_time:
+            t = arrivals.popleft()[1]
+            upto = t if upto is None or t > upto else upto
+        if upto is not None:
+            self._release(upto)
+
+    def _release(self, upto_ns):
+        held = self._held
+        while held and held[0][0] <= upto_ns:
+            t, _, topic, data, pub = heapq.heappop(held)
+            self._emit(topic, t, data, pub)
+
+    def _emit(self, topic, log_time_ns, data, publish_time_ns):
+        info = self.topics[topic]
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+        if self._last_written_ns is not None and log_time_ns < self._last_written_ns:
+            log_time_ns = self._last_written_ns          # arrived after its hold: logged now
+            self.late += 1
         if self._chunk_t0 is None:
             self._chunk_t0 = log_time_ns
         elif (log_time_ns - self._chunk_t0 >= self.chunk_duration_ns
               or time.monotonic() - self._chunk_wall0 >= self.chunk_wall_time):
-            self.flush()
+            self._close_chunk()
             self._chunk_t0 = log_time_ns
-        self._writer.add_message(info.channel_id, log_time_ns, data,
-                                 log_time_ns if publish_time_ns is None else int(publish_time_ns),
-                                 sequence=info.count)
+        self._writer.add_message(info.channel_id, log_time_ns, data, int(publish_time_ns), sequence=info.count)
+        self._last_written_ns = log_time_ns
         info.count += 1
         self.message_count += 1
         if self.start_ns is None or log_time_ns < self.start_ns:
@@ -206,20 +204,37 @@ class BagWriter:
         if self.end_ns is None or log_time_ns > self.end_ns:
             self.end_ns = log_time_ns
 
-    def flush(self):
-        """Close the open chunk and hand everything to the OS (survives a killed process)."""
+    @property
+    def written_to_ns(self):
+        """Log time (ns) of the last message written to the file (None before the first)."""
+        return self._last_written_ns
+
+    def _close_chunk(self):
         self._writer.flush()
         self.bytes_flushed = self._file.tell()
         self._chunk_wall0 = time.monotonic()
+
+    def flush(self):
+        """Write every held message, close the open chunk and hand everything to the OS
+        (survives a killed process)."""
+        self._release(float("inf"))
+        self._arrivals.clear()
+        self._close_chunk()
 
     def info(self) -> dict:
         return bag_metadata(self.name, list(self.topics.values()), self.start_ns or 0,
                             self.end_ns or 0, self.custom_data)
 
-    def close(self) -> dict:
-        """Finish the MCAP (rosbag2 record, summary, footer) and write metadata.yaml."""
+    def close(self, custom_data=None) -> dict:
+        """Write what is held, finish the MCAP (rosbag2 record, summary, footer) and write
+        metadata.yaml; ``custom_data`` adds or replaces keys of the bag's custom data."""
         if self.closed:
             return self.info()
+        self._release(float("inf"))
+        self._arrivals.clear()
+        self.custom_data.update({str(k): str(v) for k, v in (custom_data or {}).items()})
+        if self.late:
+            self.custom_data["late_messages"] = str(self.late)
         info = self.info()
         self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
         self._writer.finish()
@@ -239,6 +254,8 @@ class BagWriter:
         """Drop the file handle without finishing (after a write error); the buffered tail is
         discarded, what was flushed stays on disk for :func:`amb_daq.repair.repair_bag`."""
         self.closed = True
+        self._held.clear()
+        self._arrivals.clear()
         try:
             # point the descriptor at /dev/null so the buffered tail goes nowhere, then close
             fd = self._file.fileno()
@@ -307,18 +324,30 @@ class BagRecorder:
 
     def _run(self):
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                item = False
             if item is None:
                 return
             if self.status.state != "recording":
-                self.status.lost += 1
+                if item is not False:
+                    self.status.lost += 1
                 continue
             try:
                 with self._lock:
-                    self._writer.write(*item)
-                self.status.written += 1
+                    if item is False:          # nothing came: write out what waited too long
+                        self._writer.tick()
+                    else:
+                        self._writer.write(*item)
+                        self.status.written += 1
             except OSError as exc:
                 self._fail(exc)
+
+    @property
+    def written_to_ns(self):
+        """Log time (ns) of the last message in the file (None before the first)."""
+        return self._writer.written_to_ns
 
     def _fail(self, exc: OSError):
         reason = {errno.ENOSPC: "disk full", errno.EFBIG: "file size limit reached",
@@ -329,7 +358,6 @@ class BagRecorder:
                              f"({exc.__class__.__name__}: {exc})")
         self._writer.abandon()
         try:
-            from .repair import repair_bag
             rep = repair_bag(self._writer.dir, backup=False)
             self.status.salvaged = (f"salvaged {rep.message_count} messages in {rep.chunks} chunks "
                                     f"into a readable bag")
@@ -339,14 +367,14 @@ class BagRecorder:
         if self._on_error is not None:
             self._on_error(self.status)
 
-    def close(self, timeout=60.0) -> RecorderStatus:
-        """Drain the queue, finish the bag (metadata.yaml), stop the thread."""
+    def close(self, timeout=60.0, custom_data=None) -> RecorderStatus:
+        """Drain the queue, finish the bag (metadata.yaml; ``custom_data`` adds keys), stop the thread."""
         self._queue.put(None)
         self._thread.join(timeout)
         if self.status.state == "recording":
             try:
                 with self._lock:
-                    info = self._writer.close()
+                    info = self._writer.close(custom_data)
                 self.status.state = "closed"
                 self.status.extra = {"message_count": info["message_count"]}
             except OSError as exc:

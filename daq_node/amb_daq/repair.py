@@ -32,11 +32,12 @@ from pathlib import Path
 import yaml
 from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Message, MessageIndex, Metadata,
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 from mcap.stream_reader import get_chunk_data_stream
 
-from .bag import AMB_METADATA, TopicInfo, bag_metadata, dump_yaml, write_metadata_yaml
+from .bagmeta import AMB_METADATA, TopicInfo, bag_metadata, dump_yaml, write_metadata_yaml
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -319,14 +320,19 @@ def _index_offsets(path: Path, start: int, length: int) -> dict:
 
 def _metadata_from_complete(bag_dir: Path, path: Path) -> RepairReport:
     """A complete MCAP: metadata.yaml from its summary (and its rosbag2/amb_bench records)."""
-    from mcap.reader import make_reader
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        custom = {}
+        custom, final = {}, None
         for m in reader.iter_metadata():
             if m.name == AMB_METADATA:
                 custom = dict(m.metadata)
+            elif m.name == "rosbag2":
+                final = m.metadata.get("serialized_metadata")
+    if final:
+        # the custom data as the writer finished it (the run information plus what only the end
+        # knows: the window covered, completeness)
+        custom.update((yaml.safe_load(final) or {}).get("custom_data") or {})
     stats = summary.statistics
     topics = []
     for cid in sorted(summary.channels):

@@ -142,3 +142,132 @@ def test_bag_directory_that_cannot_be_written_is_a_clear_error(tmp_path):
     (tmp_path / "exists").mkdir()
     with pytest.raises(BagError, match="already exists"):
         BagWriter(tmp_path / "exists")             # never overwrite a bag
+
+
+def _file_order(path):
+    """[(topic, log_time, publish_time)] in file order, by the mcap library's reader."""
+    with open(path, "rb") as f:
+        return [(ch.topic, m.log_time, m.publish_time)
+                for _s, ch, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+def test_messages_reach_the_file_in_log_time_order(tmp_path):
+    """The recorder's input order at a batch boundary (a truth batch stamped with its last row,
+    then the DAQ frames cut from it, which end earlier) and a late event (30 ms of sim time after
+    the samples of its instant): the file is in log-time order and every message keeps its time.
+    Without the writer's reorder hold the frames and the event land out of order (the demo bags'
+    1,854 and 3,504 messages of issue 12)."""
+    c = RosbagsCodec()
+    w = BagWriter(tmp_path / "ordered", chunk_duration=0.01)
+    for topic, ty in (("/amb/truth/signals", "std_msgs/msg/Float64MultiArray"),
+                      ("/daq/raw/mod1", "std_msgs/msg/Float64MultiArray"), ("/amb/events", "std_msgs/msg/String")):
+        w.add_topic(topic, ty, [qos_profile()])
+    S = c.ts.types["std_msgs/msg/String"]
+    sent = []
+    for k in range(200):                                   # 1 ms batches, 0.1 .. 0.3 s
+        t_last = int(round((0.1 + (k + 1) * 1e-3) * 1e9))
+        batch = c.multiarray(["t", "a"], np.array([[t_last * 1e-9, 0.0]]))
+        w.write("/amb/truth/signals", t_last, batch)
+        sent.append(("/amb/truth/signals", t_last))
+        for j in (4, 2):                                   # frames ending 0.4 and 0.2 ms earlier
+            tf = t_last - j * 100_000
+            w.write("/daq/raw/mod1", tf, batch)
+            sent.append(("/daq/raw/mod1", tf))
+        if k == 100:                                       # an event of t = 0.171 s, 30 ms late
+            te = int(round(0.171 * 1e9))
+            w.write("/amb/events", te, bytes(c.ts.serialize_cdr(S(data="{}"), "std_msgs/msg/String")))
+            sent.append(("/amb/events", te))
+    w.close()
+    got = _file_order(tmp_path / "ordered" / "ordered_0.mcap")
+    times = [t for _, t, _ in got]
+    assert all(b >= a for a, b in zip(times, times[1:])), "log time non-decreasing in file order"
+    assert sorted((tp, t) for tp, t, _ in got) == sorted(sent), "every message, with its own log time"
+    assert all(t == p for _, t, p in got)
+    meta = yaml.safe_load((tmp_path / "ordered" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert "late_messages" not in meta["custom_data"]
+
+
+def test_a_message_later_than_the_hold_is_logged_when_it_came_and_keeps_its_time(tmp_path):
+    """A message older than the writer's hold (0.01 s here) cannot go back in the file: it is
+    written at the log time of the message before it, its own time kept as publish time, and
+    counted in custom_data ``late_messages``."""
+    c = RosbagsCodec()
+    w = BagWriter(tmp_path / "late", reorder_window=0.01)
+    w.add_topic("/a", "std_msgs/msg/Float64MultiArray", [qos_profile()])
+    data = c.multiarray(["t"], np.zeros((1, 1)))
+    for k in range(100):
+        w.write("/a", k * 1_000_000, data)
+    w.write("/a", 50_000_000, data)                        # 49 ms after its time
+    w.close()
+    got = _file_order(tmp_path / "late" / "late_0.mcap")
+    times = [t for _, t, _ in got]
+    assert all(b >= a for a, b in zip(times, times[1:]))
+    late = [(t, p) for _, t, p in got if t != p]
+    assert len(late) == 1 and late[0][1] == 50_000_000 and late[0][0] >= 50_000_000 + 10_000_000
+    meta = yaml.safe_load((tmp_path / "late" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["custom_data"]["late_messages"] == "1"
+
+
+def test_a_stalled_stream_reaches_the_disk_without_closing_the_bag(tmp_path):
+    """Crash safety with the reorder hold: when no message comes, the recorder writes out what it
+    held (after reorder_wall_time) and closes the chunk (after chunk_wall_time), so a copy of the
+    unfinished file, repaired, holds every message - what a SIGKILL would leave."""
+    import shutil
+    import time
+    from amb_daq.bag import BagRecorder
+    c = RosbagsCodec()
+    rec = BagRecorder(tmp_path / "stall", chunk_duration=10.0, chunk_wall_time=0.3, reorder_window=10.0,
+                      reorder_wall_time=0.3)
+    rec.add_topic("/a", "std_msgs/msg/Float64MultiArray", [qos_profile()])
+    for k in range(50):
+        rec.write("/a", k * 1_000_000, c.multiarray(["t"], np.full((1, 1), k * 1e-3)))
+    deadline = time.monotonic() + 20.0
+    while True:
+        copy = tmp_path / f"copy{int(time.monotonic() * 1e3)}"
+        copy.mkdir()
+        shutil.copy(tmp_path / "stall" / "stall_0.mcap", copy / f"{copy.name}_0.mcap")
+        rep = repair_bag(copy, backup=False)
+        if rep.message_count == 50 or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    assert rep.message_count == 50, f"only {rep.message_count} of 50 messages reached the disk"
+    assert rec.close().state == "closed"
+
+
+def test_repair_of_a_complete_bag_keeps_the_custom_data_its_end_added(tmp_path):
+    """The window record a recorder adds at close (custom_data of the rosbag2 record) survives a
+    metadata.yaml rebuild."""
+    bag = tmp_path / "end"
+    w, _ = _write(bag, n=20, close=False)
+    w.close(custom_data={"complete": "false", "covered_from_s": "0.301"})
+    os.remove(bag / "metadata.yaml")
+    assert repair_bag(bag).was_complete
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["custom_data"]["complete"] == "false" and meta["custom_data"]["catcher"] == "ddcb"
+
+
+def test_no_two_amb_daq_modules_import_each_other():
+    """Issue 12: amb_daq.bag and amb_daq.repair imported each other. Read from the sources (ast),
+    every import of an amb_daq module, at any depth in the file."""
+    import ast
+    import amb_daq
+    pkg = Path(amb_daq.__file__).parent
+    imports = {}
+    for f in pkg.glob("*.py"):
+        mod = f.stem
+        found = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level == 1 and node.module:
+                    found.add(node.module.split(".")[0])
+                elif node.level == 1:
+                    found.update(a.name for a in node.names)
+                elif node.module and node.module.startswith("amb_daq."):
+                    found.add(node.module.split(".")[1])
+            elif isinstance(node, ast.Import):
+                found.update(a.name.split(".")[1] for a in node.names if a.name.startswith("amb_daq."))
+        imports[mod] = found
+    assert imports["bag"] and imports["repair"], imports
+    pairs = sorted({tuple(sorted((a, b))) for a, deps in imports.items() for b in deps
+                    if a != b and a in imports.get(b, ())})
+    assert not pairs, f"modules importing each other: {pairs}"
