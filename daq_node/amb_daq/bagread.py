@@ -5,6 +5,10 @@ the names in each batch's dim[1] label), the control loop's batches (/amb/truth/
 probe volts, currents and switches the plant held) likewise, the DAQ's speeds, temperatures,
 displacements and raw frames, the events, and the bag's custom data (catcher, run, trigger time). Nothing here decodes
 CDR itself: every message goes through ``AnyReader.deserialize``.
+
+:func:`window_coverage` says from the rows read back (not from what the recorder wrote into
+custom_data) whether the truth and loop rows hold every sample of the bag's window
+``[t_cut - pre_trigger_s, t_cut + post_trigger_s]``.
 """
 from __future__ import annotations
 
@@ -14,8 +18,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+
+from .coverage import runs_from_times, window_coverage as _coverage
 
 TRUTH_TOPIC = "/amb/truth/signals"
 LOOP_TOPIC = "/amb/truth/loop"
@@ -89,7 +96,6 @@ class RunData:
 
 def read_custom_data(bag_dir) -> dict:
     """custom_data of the bag's metadata.yaml (run, catcher, trigger time, geometry, ...)."""
-    import yaml
     info = yaml.safe_load((Path(bag_dir) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     return dict(info.get("custom_data") or {})
 
@@ -166,3 +172,46 @@ def load_run(bag_dir, topics=None, keep_raw=True) -> RunData:
     run.log_times = {k: np.asarray(v, dtype=np.int64) for k, v in logs.items()}
     run.types = types
     return run
+
+
+def _float(custom, key):
+    try:
+        return float(custom[key])
+    except (KeyError, TypeError, ValueError):
+        return math.nan
+
+
+def record_window(run) -> tuple[float, float] | None:
+    """(start, end) s of the window the bag was asked to hold: around the power cut (from the
+    bag's events) ``[t_cut - pre_trigger_s, t_cut + post_trigger_s]`` for a triggered bag, the
+    recorder's ``window_start_s``/``window_end_s`` for a manual one; None if the bag does not say."""
+    c = run.custom
+    pre, post = _float(c, "pre_trigger_s"), _float(c, "post_trigger_s")
+    if c.get("trigger") == "power_cut" or "window_start_s" not in c:
+        t = run.t_cut
+        if math.isnan(t) or math.isnan(pre):
+            return None
+        end = t + post if post > 0 else _float(c, "window_end_s")
+        return None if math.isnan(end) else (t - pre, end)
+    start, end = _float(c, "window_start_s"), _float(c, "window_end_s")
+    return None if math.isnan(start) or math.isnan(end) else (start, end)
+
+
+def window_coverage(run) -> dict:
+    """Whether the bag's truth and loop rows (those it holds) cover its window without a gap.
+
+    ``window_s`` [start, end]; per topic (``truth``, ``loop``) ``covered_from_s``,
+    ``covered_to_s``, ``complete``; ``complete`` = both (an absent topic or window: False).
+    """
+    window = record_window(run)
+    out = {"window_s": list(window) if window else None}
+    parts = []
+    for key, rows, cols in (("truth", run.truth, run.truth_columns), ("loop", run.loop, run.loop_columns)):
+        if rows is None or not rows.shape[0]:
+            continue
+        cov = (_coverage(runs_from_times(rows[:, cols.index("t")]), *window) if window
+               else {"covered_from_s": None, "covered_to_s": None, "complete": False})
+        out[key] = cov
+        parts.append(cov["complete"])
+    out["complete"] = bool(window) and bool(parts) and all(parts)
+    return out

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics as M
-from .bagread import load_run
+from .bagread import load_run, window_coverage
 
 CB = "left"
 
@@ -96,14 +96,21 @@ def run_metrics(run) -> dict:
 
 def loop_record(run) -> dict:
     """What the bag holds of the control loop (/amb/truth/loop): samples, k range, whether every k
-    in between is there once, and when the amplifier switches the plant held went off."""
+    in between is there once (``contiguous``), whether the truth and loop rows cover the bag's
+    window [t_cut - pre, t_cut + post] (``complete``, ``window_s``, ``covered_s``:
+    :func:`amb_daq.bagread.window_coverage`), and when the amplifier switches went off."""
     if run.loop is None or not run.loop.shape[0]:
-        return {"samples": 0}
+        return {"samples": 0, "complete": False}
     k = run.loop_col("k")
     zeta = run.loop[:, [run.loop_columns.index(f"zeta_{a}") for a in ("x1", "y1", "x2", "y2")]]
     off = np.flatnonzero(np.any(zeta == 0.0, axis=1))
+    cov = window_coverage(run)
+    covered = [(cov[key]["covered_from_s"], cov[key]["covered_to_s"]) for key in ("truth", "loop") if key in cov]
     return {"samples": int(k.size), "k_first": int(k[0]), "k_last": int(k[-1]),
-            "complete": bool(np.array_equal(k, np.arange(k[0], k[0] + k.size))),
+            "contiguous": bool(np.array_equal(k, np.arange(k[0], k[0] + k.size))),
+            "complete": cov["complete"], "window_s": cov["window_s"],
+            "covered_s": ([max(a for a, _ in covered), min(b for _, b in covered)]
+                          if covered and all(a is not None for a, _ in covered) else None),
             "power_off_from_s": float(run.loop_col("t")[off[0]]) if off.size else None}
 
 
@@ -265,7 +272,8 @@ def summary_markdown(results, pair) -> str:
     for r in results:
         loop = r.get("loop") or {}
         held = (f"; control loop: {loop['samples']} samples k {loop['k_first']}..{loop['k_last']}"
-                f"{'' if loop['complete'] else ' (GAPS)'}") if loop.get("samples") else ""
+                f"{'' if loop['complete'] else ' (INCOMPLETE: rows do not cover the whole window)'}"
+                f"{'' if loop['contiguous'] else ' (GAPS)'}") if loop.get("samples") else ""
         lines.append(f"- **{r['name']}** ({r['catcher'].upper()}), bag `{r['bag']}`, power cut at "
                      f"t = {r['t_cut_s']:.4f} s (sim time){held}")
     lines += ["", "Metrics of the left catcher bearing, times after the power cut. *sim*: the plant's "

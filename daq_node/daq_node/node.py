@@ -18,7 +18,10 @@ topic                           type                               content
                                                                    {left,right}_{inner,
                                                                    intermediate}_race
 /daq/temperature/<cb>_inner_race sensor_msgs/Temperature           IR thermometer (degC)
-/daq/recording                  std_msgs/String (transient local)  recorder state (JSON)
+/daq/recording                  std_msgs/String (transient local)  recorder state (JSON):
+                                                                   also ``armed`` = a trigger now
+                                                                   gets its whole pre-trigger
+                                                                   window
 /diagnostics                    diagnostic_msgs/DiagnosticArray    recorder health (1 Hz wall)
 ==============================  =================================  ==========================
 
@@ -51,9 +54,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from std_srvs.srv import Trigger
 
+from amb_daq.bagdir import bag_base, resolve_bag_dir
 from amb_daq.params import SPECS, InstrumentParameterError, load_instruments
 from amb_daq.session import (OUTPUT_TOPICS, DaqSession, RosbagsCodec, SessionOptions,
                              subscribed_inputs)
+from amb_plant import ParameterError, load_parameters
 
 MSG_CLASSES = {
     "std_msgs/msg/Float64MultiArray": Float64MultiArray, "std_msgs/msg/String": String,
@@ -98,7 +103,9 @@ def _qos_to_dict(p) -> dict:
 NODE_PARAMETERS = {
     "instruments_file": ("", "string", "instrument YAML with a `daq:` section ('' = amb_daq default)", None, True),
     "parameters_file": ("", "string", "plant parameter YAML ('' = amb_plant paper.yaml)", None, True),
-    "bag_dir": ("bags", "string", "directory the bags are written into", None, False),
+    "bag_dir": ("bags", "string", "directory the bags are written into; a relative one is resolved against "
+                "$AMB_BAG_BASE, else the bench checkout amb_daq runs from, else the working directory",
+                None, False),
     "catcher": ("ddcb", "string", "catcher bearing of the run, for run names and metadata: ddcb | sdcb",
                 None, False),
     "run_label": ("", "string", "optional suffix of run names", None, False),
@@ -130,15 +137,16 @@ class DaqNode(Node):
         super().__init__("daq_node", **kwargs)
         self._declare_all()
         p = self._values()
-        from amb_plant import ParameterError, load_parameters
         try:
             self.params = load_parameters(p["parameters_file"] or None)
         except ParameterError as exc:
             raise ParameterSetupError(f"parameters_file: {exc}") from None
         self.inst = self._load_instruments(p)
         self.codec = RosbagsCodec()
+        self._status_text = None
         self.session = DaqSession(self.params, self.inst, self.codec, self._options(p), seed=p["seed"],
-                                  log=self._log, on_recording_change=self._publish_status)
+                                  log=self._log, on_recording_change=self._publish_status,
+                                  graph_qos=self._graph_qos)
         self.add_on_set_parameters_callback(self._on_set)
         self.pubs = {t: self.create_publisher(MSG_CLASSES[ty], t, _qos_from_dict(q))
                      for t, (ty, q) in OUTPUT_TOPICS.items()}
@@ -155,9 +163,12 @@ class DaqNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._housekeeping, clock=wall)
         self._publish_status(self.session.status())
+        base, what = bag_base()
+        where = "" if str(p["bag_dir"]).startswith(("/", "~")) else f" ({p['bag_dir']!r} relative to {what})"
         self.get_logger().info(
             f"daq_node ready: NI-9215 x3 at {self.inst.ni9215.sample_rate:g} S/s/ch, bags into "
-            f"{p['bag_dir']}, auto_trigger={p['auto_trigger']}, pre-trigger {p['pre_trigger_s']:g} s")
+            f"{self.session.opt.bag_root}{where}, auto_trigger={p['auto_trigger']}, "
+            f"pre-trigger {p['pre_trigger_s']:g} s")
 
     # ------------------------------------------------------------------ parameters
     def _declare_all(self):
@@ -229,7 +240,7 @@ class DaqNode(Node):
 
     @staticmethod
     def _options(p) -> SessionOptions:
-        return SessionOptions(bag_root=p["bag_dir"], catcher=p["catcher"], run_label=p["run_label"],
+        return SessionOptions(bag_root=str(resolve_bag_dir(p["bag_dir"])), catcher=p["catcher"], run_label=p["run_label"],
                               auto_trigger=p["auto_trigger"], pre_trigger=p["pre_trigger_s"],
                               post_trigger=p["post_trigger_s"], record_truth=p["record_truth"],
                               record_controller=p["record_controller"],
@@ -276,15 +287,21 @@ class DaqNode(Node):
             self.get_logger().info(text)
 
     def _publish_status(self, status):
-        self.status_pub.publish(String(data=json.dumps(status)))
+        text = json.dumps(status)
+        if text != self._status_text:
+            self._status_text = text
+            self.status_pub.publish(String(data=text))
+
+    def _graph_qos(self, topic):
+        """The offered QoS of the topic's publishers as the graph reports them (history and depth
+        are 'unknown'/0 there: DDS discovery does not carry them)."""
+        infos = self.get_publishers_info_by_topic(topic)
+        return [_qos_to_dict(i.qos_profile) for i in infos] or None
 
     def _housekeeping(self):
-        # what the publishers really offer, for the bags' offered_qos_profiles
-        for topic in self.subs:
-            infos = self.get_publishers_info_by_topic(topic)
-            if infos:
-                self.session.offered_qos[topic] = [_qos_to_dict(i.qos_profile) for i in infos]
         st = self.session.status()
+        # the recorder state as it moves on (written count, ring span): at most once a second
+        self._publish_status(st)
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         ds = DiagnosticStatus(name="daq_node: recorder", hardware_id="ni9215x3")
