@@ -221,6 +221,9 @@ class Bench:
         self.params_file = Path(params_file) if params_file else default_params_file()
         self.sets = dict(sets or {})
         self.nodes = tuple(nodes)
+        if "sim_node" in self.nodes and "daq_node" in self.nodes:
+            # the plant's sample 0 waits for the recorder's truth/loop reader: its ring starts there
+            self.sets.setdefault("sim_node.startup_recorders", 1)
         # closed to other machines unless env opens it on purpose (network_env, README "Network")
         self.env = network_env({**os.environ, **(env or {})})
         self.env["PYTHONUNBUFFERED"] = "1"
@@ -353,6 +356,19 @@ class Client:
         finally:
             self.node.destroy_client(cli)
 
+    def wait_for_service(self, service: str, timeout: float):
+        """Spin until ``service`` (std_srvs/Trigger) has a server; TimeoutError after ``timeout`` s."""
+        from std_srvs.srv import Trigger
+        cli = self.node.create_client(Trigger, service)
+        try:
+            deadline = time.monotonic() + timeout
+            while not cli.service_is_ready():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"service {self._full(service)} not available within {timeout:g} s")
+                self.executor.spin_once(timeout_sec=0.1)
+        finally:
+            self.node.destroy_client(cli)
+
     def spin_for(self, seconds: float):
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
@@ -369,9 +385,87 @@ class Client:
             self.rclpy.shutdown()
 
 
+# ---- the recorder's pre-trigger window ----------------------------------------------------------
+RECORDER_STATE_TOPIC = "/daq/recording"
+#: wall seconds a fail call gives discovery to show a recorder before it cuts without one
+RECORDER_DISCOVERY_S = 2.0
+
+
+class RecorderWatch:
+    """daq_node's recorder state (``/daq/recording``, JSON, transient local) on a :class:`Client`.
+
+    ``armed`` in that state: a trigger now gets the whole pre-trigger window (the ring holds
+    truth and loop rows without a gap over ``pre_trigger_s``; daq_node/README.md).
+    """
+
+    def __init__(self, client):
+        # rclpy message and QoS types: imported where the ROS client starts (see Client)
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+        self.client = client
+        self.last = None
+        client.node.create_subscription(String, RECORDER_STATE_TOPIC, self._on_state, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+    def _on_state(self, msg):
+        try:
+            self.last = json.loads(msg.data)
+        except ValueError:
+            pass
+
+    def present(self) -> bool:
+        return self.client.node.count_publishers(RECORDER_STATE_TOPIC) > 0
+
+    def ready(self) -> bool:
+        st = self.last or {}
+        return bool(st.get("armed") or st.get("recording"))
+
+    def describe(self) -> str:
+        st = self.last or {}
+        a, b = st.get("buffer_from_s"), st.get("buffer_to_s")
+        held = f"{b - a:.4f} s" if a is not None and b is not None else "nothing"
+        return f"the recorder's ring holds {held} of its {st.get('pre_trigger_s', float('nan')):g} s pre-trigger window"
+
+    def wait_armed(self, timeout: float, check=None, log=None) -> dict:
+        """Spin until the recorder is armed (or recording); TimeoutError after ``timeout`` wall s."""
+        deadline = time.monotonic() + timeout
+        last_print = time.monotonic()
+        while not self.ready():
+            if check is not None:
+                check()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"daq_node did not hold its pre-trigger window within {timeout:g} s: "
+                                   f"{self.describe() if self.last else 'no recorder state on /daq/recording'}")
+            if log is not None and time.monotonic() - last_print > 10.0:
+                last_print = time.monotonic()
+                log(f"waiting: {self.describe()}")
+            self.client.spin_for(0.1)
+        return self.last
+
+
+def wait_for_recorder(client, timeout: float, log=None) -> str:
+    """Before a cut: if a recorder (daq_node) is on the graph, wait until it is armed. Returns
+    what was done, for the log."""
+    watch = RecorderWatch(client)
+    deadline = time.monotonic() + RECORDER_DISCOVERY_S
+    while not (watch.present() and watch.last is not None):
+        if time.monotonic() > deadline:
+            return "no recorder on /daq/recording: cut without waiting"
+        client.spin_for(0.1)
+    if not watch.ready() and log is not None:
+        log(f"waiting for the recorder: {watch.describe()}")
+    st = watch.wait_armed(timeout, log=log)
+    return "recorder recording" if st.get("recording") else "recorder armed (pre-trigger window held)"
+
+
 def cmd_trigger(service: str, args) -> int:
     client = Client()
     try:
+        if service == "fail" and not getattr(args, "no_recorder_wait", False):
+            def note(text):
+                print(f"amb-bench: {text}", file=sys.stderr, flush=True)
+            client.wait_for_service(service, args.wait)
+            note(wait_for_recorder(client, args.timeout, log=note))
         ok, message = client.trigger(service, timeout=args.timeout, wait_service=args.wait)
     except TimeoutError as exc:
         print(f"amb-bench: {exc}", file=sys.stderr)
@@ -423,10 +517,8 @@ def cmd_up(args) -> int:
 
 # ---- demo ----------------------------------------------------------------------------------------
 def run_recorded_drop(catcher, args, log=print) -> str:
-    """One bench run: up, wait for levitation, fail, wait for the DAQ's bag, down. Returns the bag."""
-    from std_msgs.msg import String
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
+    """One bench run: up, wait for levitation and the recorder's pre-trigger window, fail, wait for
+    the DAQ's bag, down. Returns the bag."""
     sets = {"sim_node.catcher": catcher, "sim_node.seed": args.seed, "daq_node.catcher": catcher,
             "daq_node.bag_dir": str(Path(args.bags).resolve()), "daq_node.auto_trigger": True,
             "daq_node.post_trigger_s": args.after_drop}
@@ -437,14 +529,8 @@ def run_recorded_drop(catcher, args, log=print) -> str:
     try:
         bench.start()
         client = Client("amb_bench_demo")
-        status = {"last": None}
+        watch = RecorderWatch(client)
         sim_t = {"t": 0.0}
-
-        def on_status(msg):
-            try:
-                status["last"] = json.loads(msg.data)
-            except ValueError:
-                pass
 
         def on_diag(msg):
             for s in msg.status:
@@ -454,8 +540,6 @@ def run_recorded_drop(catcher, args, log=print) -> str:
                             sim_t["t"] = float(kv.value)
 
         from diagnostic_msgs.msg import DiagnosticArray
-        client.node.create_subscription(String, "/daq/recording", on_status, QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         client.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
 
         def check():
@@ -470,12 +554,14 @@ def run_recorded_drop(catcher, args, log=print) -> str:
         if not ok:
             raise SystemExit(f"amb-bench demo: [{catcher}] the rotor did not levitate: {message}")
         log(f"[{catcher}] restore: {message}")
-        deadline = time.monotonic() + 60.0
-        while status["last"] is None:
-            check()
-            if time.monotonic() > deadline:
-                raise SystemExit("amb-bench demo: daq_node published no recording status within 60 s")
-            client.spin_for(0.1)
+        # the cut only once the recorder's ring holds its whole pre-trigger window (a bag that
+        # starts at the cut, or later, is no drop record)
+        try:
+            st = watch.wait_armed(args.timeout, check=check, log=lambda text: log(f"[{catcher}] {text}"))
+        except TimeoutError as exc:
+            raise SystemExit(f"amb-bench demo: [{catcher}] {exc}") from None
+        log(f"[{catcher}] recorder armed: ring {st['buffer_from_s']:.4f}..{st['buffer_to_s']:.4f} s "
+            f"(pre-trigger {st['pre_trigger_s']:g} s)")
         ok, message = client.trigger("fail", timeout=args.timeout)
         if not ok:
             raise SystemExit(f"amb-bench demo: [{catcher}] fail refused: {message}")
@@ -485,12 +571,15 @@ def run_recorded_drop(catcher, args, log=print) -> str:
         last_print = time.monotonic()
         while True:
             check()
-            st = status["last"] or {}
+            st = watch.last or {}
             if st.get("recording"):
                 seen_recording = True
             elif seen_recording or st.get("state") in ("closed", "failed"):
                 if st.get("state") == "closed" and st.get("bag"):
-                    log(f"[{catcher}] bag {st['bag']}: {st.get('written')} messages, {st.get('lost')} lost")
+                    window = ("its whole window" if st.get("complete") else
+                              "NOT its whole window (see its custom_data covered_from_s/covered_to_s)")
+                    log(f"[{catcher}] bag {st['bag']}: {st.get('written')} messages, {st.get('lost')} lost, "
+                        f"holds {window}")
                     return st["bag"]
                 if st.get("state") == "failed":
                     raise SystemExit(f"amb-bench demo: [{catcher}] recording failed: {st.get('error')}")
@@ -543,10 +632,14 @@ def main(argv=None) -> int:
     up.add_argument("--catcher", choices=("ddcb", "sdcb"))
     up.add_argument("--no-daq", action="store_true", help="start only sim_node and controller_node")
     up.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="parameter override for one node")
-    for name, help_ in (("fail", "cut the AMB power (/amb/fail)"), ("restore", "re-levitate (/amb/restore)")):
+    for name, help_ in (("fail", "cut the AMB power (/amb/fail); with daq_node on the graph, once its "
+                                 "pre-trigger window is held"), ("restore", "re-levitate (/amb/restore)")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--timeout", type=float, default=120.0, help="wall seconds to wait for the answer")
         p.add_argument("--wait", type=float, default=30.0, help="wall seconds to wait for the service")
+        if name == "fail":
+            p.add_argument("--no-recorder-wait", action="store_true",
+                           help="cut without waiting for daq_node's pre-trigger window")
     demo = sub.add_parser("demo", help="levitate, drop onto a DDCB then an SDCB, record two bags, analyse")
     demo.add_argument("--bags", default="bags", help="bag directory (default bags/)")
     demo.add_argument("--after-drop", type=float, default=0.5, help="recorded sim seconds after the cut")

@@ -87,6 +87,10 @@ def sim_specs(params):
         Spec("startup_subscribers", int, 0, "readers", "lockstep: before sample 0, wait (startup_timeout_s) "
              "until sensor_voltage has this many readers, e.g. controller + recorder, so none misses the "
              "start (0 = the controller's answer is enough)", 0, 100, read_only=True),
+        Spec("startup_recorders", int, 0, "readers", "every mode: before sample 0, wait (startup_timeout_s) "
+             "until truth/loop has this many readers (daq_node records it), so a recorder's pre-trigger "
+             "ring starts at sample 0 (0 = do not wait; amb-bench sets 1 when it starts daq_node)",
+             0, 100, read_only=True),
     ]
 
 
@@ -546,10 +550,28 @@ class SimNode:
             self.publish_diagnostics()
             return EXIT_OK
 
+    def _wait_for_recorders(self):
+        """Before sample 0: wait until truth/loop has ``startup_recorders`` readers."""
+        want = int(self.values["startup_recorders"])
+        if not want:
+            return
+        t0 = time.monotonic()
+        timeout = self.values["startup_timeout_s"]
+        self.log.info(f"waiting for {want} readers of truth/loop (recorders)")
+        while self.loop_pub.get_subscription_count() < want:
+            if self.stop_requested:
+                raise _Stop()
+            if time.monotonic() - t0 > timeout:
+                raise TimeoutError(f"truth/loop has {self.loop_pub.get_subscription_count()} readers after "
+                                   f"startup_timeout_s = {timeout:g} s: startup_recorders = {want}")
+            time.sleep(0.05)
+        time.sleep(0.3)        # let the readers' side of the match complete too
+
     def _loop(self) -> int:
         plant, ts = self.plant, self.ts
         LS = self.LS
         first = None
+        self._wait_for_recorders()
         if not self.embedded and self.mode == "lockstep":
             first = self._handshake()
         wall0 = time.monotonic()
