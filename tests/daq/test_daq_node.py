@@ -1,5 +1,9 @@
 """daq_node as a process: a real drop recorded through the running node and read back with
-rosbags; SIGINT/SIGTERM/SIGKILL; parameter errors; a disk that fills during recording."""
+rosbags; SIGINT/SIGTERM/SIGKILL; parameter errors; a disk that fills during recording; a node
+started after a cut; the publishers' QoS in the bag; a relative bag_dir.
+
+No fixed sleeps: every wait is on a condition with a deadline - subscriptions matched, the
+recorder state (/daq/recording: messages received per topic, written, closed)."""
 from __future__ import annotations
 
 import json
@@ -70,10 +74,22 @@ class Harness:
         _wait(fut.done, timeout, "service call")
         return fut.result()
 
-    def ready(self):
-        self.pub.wait_for_subscriber()
+    def ready(self, loop_topics=False):
+        """daq_node is up and every topic the stand-in publishes is matched with its reader."""
+        p = self.pub
+        pubs = [p.truth_pub, p.loop_pub, p.js_pub, p.ev_pub] + ([p.sv_pub, p.cc_pub] if loop_topics else [])
+        _wait(lambda: all(x.get_subscription_count() >= 1 for x in pubs), 60, "daq_node's subscriptions matched")
         _wait(lambda: self.status, 20, "daq_node status")
-        time.sleep(0.5)                 # let the other subscriptions match too
+
+    def last_status(self):
+        return self.status[-1] if self.status else {}
+
+    def wait_received(self, topics, timeout=60.0, before=None):
+        """Until daq_node says (recorder state, ~1 Hz) it received every message published on
+        ``topics`` so far (less ``before[topic]``, published before it ran)."""
+        want = {t: len(self.pub.published[t]) - (before or {}).get(t, 0) for t in topics}
+        _wait(lambda: all(self.last_status().get("received", {}).get(t, 0) >= n for t, n in want.items()),
+              timeout, f"daq_node to receive {want} (has {self.last_status().get('received')})")
 
     def close(self):
         self._run = False
@@ -181,10 +197,10 @@ def test_the_per_sample_loop_topics_are_recorded_when_asked(ddcb_drop, tmp_path,
     proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", "auto_trigger:=false", "record_loop_topics:=true",
                           log=tmp_path / "node.log")
     try:
-        harness.ready()
+        harness.ready(loop_topics=True)
         assert harness.call(harness.start_cli).success
         harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.02, pace=0.003)
-        time.sleep(1.0)
+        harness.wait_received(("/amb/sensor_voltage", "/amb/control_current", "/amb/truth/loop"))
         res = harness.call(harness.stop_cli)
         assert res.success and "lockstep samples never reached" not in res.message, res.message
     finally:
@@ -207,7 +223,7 @@ def test_sigint_and_sigterm_leave_a_complete_bag(sig, ddcb_drop, tmp_path, ros_d
         res = harness.call(harness.start_cli)
         assert res.success, res.message
         harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.03, pace=0.003)
-        time.sleep(1.0)
+        harness.wait_received(("/amb/truth/signals",))
     finally:
         assert _stop(proc, sig) == 0
     (bag,) = _bags(tmp_path)
@@ -219,18 +235,28 @@ def test_sigint_and_sigterm_leave_a_complete_bag(sig, ddcb_drop, tmp_path, ros_d
 
 def test_sigkill_loses_at_most_the_last_chunk_and_repair_restores_the_rest(ddcb_drop, tmp_path, ros_domain,
                                                                            harness):
+    """Killed mid-stream: the repaired bag is a prefix of what was sent, short of what the node had
+    received when it was killed by at most the open chunk (chunk_duration) and the messages the
+    writer held for log-time order (arrival_slack of sim time), plus one batch in the queue."""
     r = ddcb_drop
-    chunk = 0.01
+    chunk, slack = 0.01, 0.005
     proc = start_daq_node(ros_domain, f"bag_dir:={tmp_path}", "auto_trigger:=false",
-                          f"chunk_duration_s:={chunk}", log=tmp_path / "node.log")
+                          f"chunk_duration_s:={chunk}", f"arrival_slack_s:={slack}", log=tmp_path / "node.log")
+    stop = threading.Event()
     try:
         harness.ready()
         assert harness.call(harness.start_cli).success
-        harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.06, pace=0.003)
-        time.sleep(1.5)
+        player = threading.Thread(target=harness.pub.play, args=(r,), kwargs=dict(
+            t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.2, pace=0.02, stop=stop.is_set), daemon=True)
+        player.start()
+        _wait(lambda: harness.last_status().get("received", {}).get("/amb/truth/signals", 0) >= 40, 60,
+              "40 truth batches received")
+        received = harness.last_status()["received"]["/amb/truth/signals"]
     finally:
         proc.kill()
         proc.wait(10)
+        stop.set()
+    player.join(10)
     (bag,) = _bags(tmp_path)
     assert not (bag / "metadata.yaml").exists()
     out = subprocess.run([str(Path(sys.executable).with_name("amb-bag-repair")), str(bag)],
@@ -240,8 +266,7 @@ def test_sigkill_loses_at_most_the_last_chunk_and_repair_restores_the_rest(ddcb_
     msgs, types, meta = _read_bag(bag)
     sent = harness.pub.published["/amb/truth/signals"]
     got = msgs["/amb/truth/signals"]
-    # all but at most the last chunk (chunk_duration of sim time = 10 batches of 1 ms)
-    assert len(sent) - int(chunk / 1e-3) - 1 <= len(got) <= len(sent)
+    assert received - int(round((chunk + slack) / 1e-3)) - 2 <= len(got) < len(sent), (received, len(got))
     for (t, m), rows in zip(got, sent):          # a prefix of what was sent, in order
         np.testing.assert_array_equal(np.asarray(m.data).reshape(rows.shape), rows)
     assert meta["message_count"] == sum(len(v) for v in msgs.values())
@@ -290,9 +315,10 @@ def test_bad_runtime_value_is_refused(tmp_path, ros_domain, harness):
             _wait(fut.done, 20, "set_parameters")
             return fut.result().results[0]
         bad = set_("pre_trigger_s", 20.0)
-        assert not bad.successful
+        assert not bad.successful and "pre_trigger_s" in bad.reason and "out of range" in bad.reason, bad.reason
         ro = set_("daq.ni9215.sample_rate_hz", 10000.0)
-        assert not ro.successful and "read-only" in ro.reason.lower() or not ro.successful
+        assert not ro.successful, ro.reason
+        assert "read-only" in ro.reason and "daq.ni9215.sample_rate_hz" in ro.reason, ro.reason
         ch = set_("catcher", "tdcb")
         assert not ch.successful and "ddcb | sdcb" in ch.reason
         ok = set_("pre_trigger_s", 0.1)
@@ -354,3 +380,63 @@ def test_unwritable_bag_directory_is_refused_and_the_node_keeps_serving(tmp_path
         assert proc.poll() is None
     finally:
         assert _stop(proc) == 0
+
+
+def test_a_node_started_after_a_cut_makes_no_bag_and_records_the_publishers_qos(ddcb_drop, tmp_path, ros_domain,
+                                                                               harness):
+    """Issue 14.5: the stand-in bench cuts before daq_node runs; /amb/events (transient local)
+    hands the old power_cut to the new node, which must not record a drop from it. A manual
+    recording afterwards carries no t_cut, goes to $AMB_BAG_BASE/<relative bag_dir> (not the
+    node's working directory, issue 13.8), and its offered_qos_profiles are the publishers':
+    the graph's policies (a 4 s lifespan set on the contact publisher) with the contract's depth."""
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from bench_publisher import stamp
+    r = ddcb_drop
+    harness.pub.play(r, t_start=r.t_cut - 0.01, t_end=r.t_cut + 0.01, pace=0.0)     # nobody records this
+    before = {t: len(v) for t, v in harness.pub.published.items()}
+    assert any('"power_cut"' in e for e in harness.pub.published["/amb/events"])
+    contact = harness.pub.create_publisher(WrenchStamped, "/amb/truth/contact_left", QoSProfile(
+        depth=7, reliability=ReliabilityPolicy.RELIABLE, lifespan=Duration(seconds=4)))
+    base, cwd = tmp_path / "base", tmp_path / "cwd"
+    base.mkdir()
+    cwd.mkdir()
+    proc = start_daq_node(ros_domain, "bag_dir:=rel/bags", "pre_trigger_s:=0.005", "post_trigger_s:=0.01",
+                          log=tmp_path / "node.log", cwd=cwd, env={"AMB_BAG_BASE": str(base)})
+    try:
+        harness.ready()
+        _wait(lambda: contact.get_subscription_count() >= 1, 30, "contact_left matched")
+        _wait(lambda: harness.last_status().get("received", {}).get("/amb/events", 0) >= 1, 30,
+              "the replayed events")
+        harness.pub.play(r, t_start=r.t_cut + 0.05, t_end=r.t_cut + 0.08, pace=0.003)
+        harness.wait_received(("/amb/truth/signals", "/amb/truth/loop"), before=before)
+        st = harness.last_status()
+        assert st["ignored_cuts"] >= 1 and st["t_cut"] is None and not st["recording"], st
+        assert not (base / "rel" / "bags").exists() or not any((base / "rel" / "bags").iterdir()), "no drop bag"
+        _wait(lambda: harness.last_status().get("armed"), 30, "the recorder armed")
+        assert harness.call(harness.start_cli).success
+        for i in range(3):
+            w = WrenchStamped()
+            w.header.stamp = stamp(r.t_cut + 0.081 + i * 1e-3)
+            contact.publish(w)
+        harness.pub.play(r, t_start=r.t_cut + 0.08, t_end=r.t_cut + 0.09, pace=0.003)
+        harness.wait_received(("/amb/truth/signals",), before=before)
+        _wait(lambda: harness.last_status().get("received", {}).get("/amb/truth/contact_left", 0) >= 3, 30,
+              "the contact messages")
+        res = harness.call(harness.stop_cli)
+        assert res.success, res.message
+    finally:
+        assert _stop(proc) == 0
+    assert not any(cwd.iterdir()), "nothing under the working directory"
+    (bag,) = _bags(base / "rel" / "bags")
+    msgs, types, meta = _read_bag(bag)
+    assert meta["custom_data"]["trigger"] == "service" and "t_cut" not in meta["custom_data"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in meta["topics_with_message_count"]}
+    (c,) = qos["/amb/truth/contact_left"]
+    assert c["lifespan"] == {"sec": 4, "nsec": 0} and c["reliability"] == "reliable"
+    assert c["history"] == "keep_last" and c["depth"] == 200, "depth is not on the graph: the contract's"
+    (e,) = qos["/amb/events"]
+    assert e["durability"] == "transient_local" and e["lifespan"]["sec"] == 9223372036
+    assert len(msgs["/amb/truth/contact_left"]) == 3
