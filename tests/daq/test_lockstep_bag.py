@@ -1,17 +1,19 @@
 """A bag of a real lockstep drop (sim_node + controller_node + daq_node over DDS) holds every
 control sample of its window, once, with the values the plant published: its /amb/truth/loop
 rows equal the batches an independent subscriber received, and their probe volts equal the
-sensor_voltage samples seen on the wire (read off a wait set, as the controller reads them)."""
+sensor_voltage samples seen on the wire (read off a wait set, as the controller reads them).
+The cut comes once daq_node says its ring holds the pre-trigger window (as amb-bench demo and
+fail wait): the truth and loop rows cover [t_cut - pre, t_cut + post], the bag says so, and it
+records the QoS sim_node publishes with."""
 from __future__ import annotations
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
 
-from _graph import STARTUP_S, Observer
+from _graph import STARTUP_S, Domain, Observer
 
 PRE, POST = 0.005, 0.03            # s of sim time around the cut
 
@@ -57,12 +59,18 @@ def _bag_rows(bag, topic):
     return out
 
 
-@pytest.fixture()
-def lockstep_drop(domain, tmp_path):
+@pytest.fixture(scope="module")
+def lockstep_drop(tmp_path_factory):
+    """One drop for the module's tests (a lockstep drop costs about a minute here)."""
     from sim_node.bringup import Bench
+    domain = Domain()
+    tmp_path = tmp_path_factory.mktemp("lockstep_bags")
     obs = Observer(domain, sensor=True)
     watch = _Watch(obs)
-    sets = {"daq_node.bag_dir": str(tmp_path), "daq_node.pre_trigger_s": PRE, "daq_node.post_trigger_s": POST}
+    # sim_node holds sample 0 until daq_node reads truth/loop (startup_recorders, set by Bench with
+    # daq_node) and its handshake until the controller and this observer read sensor_voltage
+    sets = {"daq_node.bag_dir": str(tmp_path), "daq_node.pre_trigger_s": PRE, "daq_node.post_trigger_s": POST,
+            "sim_node.startup_subscribers": 2}
     rig = Bench(sets=sets, nodes=("sim_node", "daq_node"), env=domain.env(), out=False)
     ctrl = Bench(nodes=("controller_node",), env=domain.env(), out=False)
     try:
@@ -71,10 +79,11 @@ def lockstep_drop(domain, tmp_path):
         obs.wait_for(lambda: obs.node.count_subscribers("/amb/truth/loop") >= 2
                      and obs.node.count_publishers("/amb/truth/loop") >= 1
                      and obs.inbox.publisher_count() >= 1, STARTUP_S, "loop topics matched")
-        time.sleep(1.0)
         ctrl.start()
         ok, message = obs.trigger("restore")
         assert ok, message
+        obs.wait_for(lambda: watch.states and watch.states[-1].get("armed"), STARTUP_S,
+                     "daq_node's ring to hold the pre-trigger window")
         ok, message = obs.trigger("fail")
         assert ok, message
         t_cut = float(message.split("t=")[1].split()[0])
@@ -88,7 +97,53 @@ def lockstep_drop(domain, tmp_path):
         ctrl.stop()
         rig.stop()
         obs.close()
+        domain.release()
     return dict(t_cut=t_cut, state=state, loop=loop, sensor=sensor)
+
+
+def test_the_bag_covers_its_window_in_truth_and_loop_rows_and_says_so(lockstep_drop):
+    """Issue 13.3: the demo's SDCB bag began 0.31 ms after its cut and was called complete. Read
+    back with rosbags: both batch topics hold every sample of [t_cut - pre, t_cut + post] without
+    a gap; custom_data says complete with the window asked for and covered; the report agrees."""
+    import yaml
+    from pathlib import Path
+    d = lockstep_drop
+    bag = d["state"]["bag"]
+    ts = 1e-5
+    for topic in ("/amb/truth/signals", "/amb/truth/loop"):
+        t = np.concatenate([rows[:, 0] for rows in _bag_rows(bag, topic)])
+        assert np.all(np.diff(t) > 0) and np.all(np.diff(t) < 1.5 * ts), f"{topic}: no gap, in order"
+        assert t[0] <= d["t_cut"] - PRE + 1e-12 and t[-1] >= d["t_cut"] + POST - 1e-12, (topic, t[0], t[-1])
+    custom = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert custom["complete"] == "true" and d["state"]["complete"] is True
+    assert float(custom["window_start_s"]) == pytest.approx(d["t_cut"] - PRE, abs=1e-9)
+    assert float(custom["window_end_s"]) == pytest.approx(d["t_cut"] + POST, abs=1e-9)
+    assert float(custom["covered_from_s"]) <= d["t_cut"] - PRE and float(custom["covered_to_s"]) >= d["t_cut"] + POST
+    from amb_daq.bagread import load_run
+    from amb_daq.report import loop_record
+    assert loop_record(load_run(bag, keep_raw=False))["complete"] is True
+
+
+def test_the_bag_records_the_qos_sim_node_publishes_with(lockstep_drop):
+    """Issue 13.3: the demo bag said depth 100 for topics published with depth 200. The recorded
+    offered_qos_profiles (channel metadata, read with the mcap reader) equal sim_node's own
+    publisher profiles (amb_ros.lockstep): one publisher each, reliability, durability, history,
+    depth."""
+    import yaml
+    from pathlib import Path
+    from mcap.reader import make_reader
+    from amb_ros import lockstep as LS
+    bag = Path(lockstep_drop["state"]["bag"])
+    with open(bag / f"{bag.name}_0.mcap", "rb") as f:
+        channels = {c.topic: yaml.safe_load(c.metadata["offered_qos_profiles"])
+                    for c in make_reader(f).get_summary().channels.values()}
+    for topic, profile in (("/amb/truth/signals", LS.TRUTH_QOS), ("/amb/truth/loop", LS.TRUTH_QOS),
+                           ("/amb/truth/joint_states", LS.TRUTH_QOS), ("/amb/truth/contact_left", LS.TRUTH_QOS),
+                           ("/amb/events", LS.EVENTS_QOS)):
+        (q,) = channels[topic]
+        assert (q["reliability"], q["durability"], q["history"], q["depth"]) == (
+            profile.reliability.name.lower(), profile.durability.name.lower(), profile.history.name.lower(),
+            profile.depth), topic
 
 
 def test_a_lockstep_bag_holds_every_sample_of_its_window_as_published(lockstep_drop):
