@@ -28,6 +28,7 @@
     duration_s: 0.0               # 0 = run until stopped
     command_current_limit_A: 10.0
     startup_subscribers: 0        # lockstep: wait for this many sensor_voltage readers before sample 0
+    startup_recorders: 0          # every mode: wait for this many truth/loop readers (recorders) before sample 0; amb-bench sets 1 with daq_node
 
 /**/controller_node:
   ros__parameters:
