@@ -82,7 +82,7 @@ class BagWriter:
 
     def __init__(self, bag_dir, chunk_duration=0.2, chunk_wall_time=1.0, chunk_size=4 << 20,
                  compression="zstd", custom_data=None, reserve_bytes=256 << 10, reorder_window=0.1,
-                 reorder_wall_time=0.5):
+                 reorder_wall_time=2.0):
         self.dir = Path(bag_dir)
         self.name = self.dir.name
         try:

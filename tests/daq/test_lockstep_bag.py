@@ -9,13 +9,19 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from _graph import STARTUP_S, Domain, Observer
 
-PRE, POST = 0.005, 0.03            # s of sim time around the cut
+# s of sim time around the cut; PRE is longer than the ~20 ms the plant takes to levitate, so
+# a cut at the first chance (restore answered) would come before the recorder holds its window
+PRE, POST = 0.04, 0.03
 
 
 class _Watch:
@@ -48,7 +54,6 @@ class _Watch:
 
 
 def _bag_rows(bag, topic):
-    from pathlib import Path
     from rosbags.highlevel import AnyReader
     out = []
     with AnyReader([Path(bag)]) as r:
@@ -82,10 +87,12 @@ def lockstep_drop(tmp_path_factory):
         ctrl.start()
         ok, message = obs.trigger("restore")
         assert ok, message
-        obs.wait_for(lambda: watch.states and watch.states[-1].get("armed"), STARTUP_S,
-                     "daq_node's ring to hold the pre-trigger window")
-        ok, message = obs.trigger("fail")
-        assert ok, message
+        # the user's command: amb-bench fail waits until daq_node holds its pre-trigger window
+        cli = subprocess.run([str(Path(sys.executable).with_name("amb-bench")), "fail"], capture_output=True,
+                             text=True, timeout=STARTUP_S, env={**os.environ, **domain.env()})
+        assert cli.returncode == 0, cli.stdout + cli.stderr
+        assert "recorder armed" in cli.stderr, cli.stderr
+        message = cli.stdout.split("message:", 1)[1].strip()
         t_cut = float(message.split("t=")[1].split()[0])
         obs.wait_for(lambda: watch.closed(), STARTUP_S, "the drop's bag to be closed")
         state = watch.closed()[0]
@@ -106,7 +113,6 @@ def test_the_bag_covers_its_window_in_truth_and_loop_rows_and_says_so(lockstep_d
     back with rosbags: both batch topics hold every sample of [t_cut - pre, t_cut + post] without
     a gap; custom_data says complete with the window asked for and covered; the report agrees."""
     import yaml
-    from pathlib import Path
     d = lockstep_drop
     bag = d["state"]["bag"]
     ts = 1e-5
@@ -130,7 +136,6 @@ def test_the_bag_records_the_qos_sim_node_publishes_with(lockstep_drop):
     publisher profiles (amb_ros.lockstep): one publisher each, reliability, durability, history,
     depth."""
     import yaml
-    from pathlib import Path
     from mcap.reader import make_reader
     from amb_ros import lockstep as LS
     bag = Path(lockstep_drop["state"]["bag"])
