@@ -387,8 +387,9 @@ class Client:
 
 # ---- the recorder's pre-trigger window ----------------------------------------------------------
 RECORDER_STATE_TOPIC = "/daq/recording"
-#: wall seconds a fail call gives discovery to show a recorder before it cuts without one
-RECORDER_DISCOVERY_S = 2.0
+#: wall seconds (from the command's start) a fail call gives discovery to show a recorder before it
+#: cuts without one: 2 s was too short for a daq_node on a loaded 2-core machine
+RECORDER_DISCOVERY_S = 6.0
 
 
 class RecorderWatch:
@@ -443,14 +444,15 @@ class RecorderWatch:
         return self.last
 
 
-def wait_for_recorder(client, timeout: float, log=None) -> str:
+def wait_for_recorder(client, timeout: float, log=None, watch=None, since=None) -> str:
     """Before a cut: if a recorder (daq_node) is on the graph, wait until it is armed. Returns
-    what was done, for the log."""
-    watch = RecorderWatch(client)
-    deadline = time.monotonic() + RECORDER_DISCOVERY_S
+    what was done, for the log. Discovery is given RECORDER_DISCOVERY_S from ``since``."""
+    watch = watch or RecorderWatch(client)
+    deadline = (time.monotonic() if since is None else since) + RECORDER_DISCOVERY_S
     while not (watch.present() and watch.last is not None):
         if time.monotonic() > deadline:
-            return "no recorder on /daq/recording: cut without waiting"
+            return (f"no recorder on /daq/recording within {RECORDER_DISCOVERY_S:g} s of discovery: "
+                    f"cut without waiting")
         client.spin_for(0.1)
     if not watch.ready() and log is not None:
         log(f"waiting for the recorder: {watch.describe()}")
@@ -459,13 +461,15 @@ def wait_for_recorder(client, timeout: float, log=None) -> str:
 
 
 def cmd_trigger(service: str, args) -> int:
+    t0 = time.monotonic()
     client = Client()
     try:
         if service == "fail" and not getattr(args, "no_recorder_wait", False):
             def note(text):
                 print(f"amb-bench: {text}", file=sys.stderr, flush=True)
+            watch = RecorderWatch(client)          # subscribed from the start: discovery runs meanwhile
             client.wait_for_service(service, args.wait)
-            note(wait_for_recorder(client, args.timeout, log=note))
+            note(wait_for_recorder(client, args.timeout, log=note, watch=watch, since=t0))
         ok, message = client.trigger(service, timeout=args.timeout, wait_service=args.wait)
     except TimeoutError as exc:
         print(f"amb-bench: {exc}", file=sys.stderr)

@@ -19,9 +19,10 @@ import pytest
 
 from _graph import STARTUP_S, Domain, Observer
 
-# s of sim time around the cut; PRE is longer than the ~20 ms the plant takes to levitate, so
-# a cut at the first chance (restore answered) would come before the recorder holds its window
-PRE, POST = 0.04, 0.03
+# s of sim time around the cut; PRE is longer than the plant takes to levitate plus amb-bench's start (a
+# cut at 37 ms came without the wait, tried), so
+# a cut at the first chance would come before the recorder holds its window
+PRE, POST = 0.15, 0.03
 
 
 class _Watch:
