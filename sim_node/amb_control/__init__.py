@@ -5,10 +5,14 @@ embedded mode call the very same objects in-process (the gz_ros2_control pattern
 
 Signal chain per axis (eq. 1): probe voltage v_s -> v_c = setpoint - v_s -> discrete PID
 G_c -> amplifier G_a with saturation -> control current i_c (A). The power relay (the zeta
-switches of eq. 6) cuts the amplifier: by default at the first sample after the rotor's mass
-centre passes the lowest point of its orbit, as in the paper.
+switches of eq. 6) cuts the amplifier: by default at the first sample at or after the lowest point
+of the orbit, found on the synchronous component of the probe signal (``controller.cut_reference``:
+the probe centre, as the paper's simulation, or the barycentre).
 """
 from .pid import DiscretePid, PidGains
-from .relay import PowerRelay, lowest_point_projection
+from .relay import (CUT_REFERENCES, BearingConstants, PowerRelay, bearing_dynamic_stiffness,
+                    lowest_point_projection, mass_centre_lead)
+from .synchronous import SynchronousFit
 
-__all__ = ["DiscretePid", "PidGains", "PowerRelay", "lowest_point_projection"]
+__all__ = ["DiscretePid", "PidGains", "PowerRelay", "BearingConstants", "CUT_REFERENCES", "SynchronousFit",
+           "bearing_dynamic_stiffness", "lowest_point_projection", "mass_centre_lead"]

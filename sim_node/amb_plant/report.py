@@ -50,6 +50,7 @@ SENSITIVITY = (
     ("Palmgren load = ball-load resultant", {"catcher_bearing.palmgren_load": "ball_load"}),
     ("bias current I0 = 0.8 A", {"amb.bias_current_A": 0.8}),
     ("bias current I0 = 1.2 A", {"amb.bias_current_A": 1.2}),
+    ("cut at the barycentre's lowest point (mass_centre)", {"controller.cut_reference": "mass_centre"}),
 )
 
 #: Stated inputs of the paper (not assumptions) that the orbit angular range hinges on, varied to

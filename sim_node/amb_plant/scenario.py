@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains, PowerRelay
+from amb_control import BearingConstants, DiscretePid, PidGains, PowerRelay
+from amb_control.relay import LOCK_PATIENCE_REVOLUTIONS
 
 from .elements.amb import MagneticBearing
 from .model import layout as L
@@ -33,6 +34,17 @@ def static_control_current(params) -> np.ndarray:
     return np.array([m * gx / 2, m * gy / 2, m * gx / 2, m * gy / 2]) / ki
 
 
+def power_relay(params, gains: PidGains, immediate: bool = False) -> PowerRelay:
+    """The power relay every placement runs: trigger on the probe signal at the reference point
+    ``controller.cut_reference``, starting from the nominal running speed ``rotor.spin_speed_hz``,
+    with the magnet constants of eq. 2 for the barycentre's lead (``gains``: the controller's)."""
+    magnet = MagneticBearing.from_params(params)
+    return PowerRelay((params.gravity.gx, params.gravity.gy), gains.sample_time, params.rotor.spin_speed,
+                      params.controller.cut_reference, gains=gains,
+                      bearing=BearingConstants(magnet.k_x, magnet.k_i, params.probe.sensitivity),
+                      immediate=immediate)
+
+
 class EmbeddedController:
     """Probe -> PID -> amplifier -> relay, sample by sample, in the plant's process."""
 
@@ -40,18 +52,21 @@ class EmbeddedController:
         self.gains = PidGains.from_params(params, sample_rate)
         self.sample_time = self.gains.sample_time
         self.pid = DiscretePid(self.gains)
-        self.relay = PowerRelay((params.gravity.gx, params.gravity.gy), immediate=immediate_cut)
+        self.relay = power_relay(params, self.gains, immediate_cut)
         self.probes = EddyCurrentProbes.from_params(params, self.sample_time, np.random.default_rng(seed))
         self.delay_samples = int(delay_samples)
         self._pending: list[np.ndarray] = []
         self.pid.reset(static_control_current(params))
 
     def step(self, plant: Plant) -> None:
-        """Read the probes at plant.t, compute the command and hold it for one sample."""
-        disp = plant.sensor_displacements()
-        volts = self.probes.sample(disp)
+        """Read the probes at plant.t, compute the command and hold it for one sample.
+
+        PID and relay see the same probe signal as in the other placements: the volts (with the
+        `probe:` noise and bandwidth), the relay the displacements computed from them (eq. 1
+        inverted, as ``ControllerCore.displacement``)."""
+        volts = self.probes.sample(plant.sensor_displacements())
         current = self.pid.update(volts)
-        self.relay.observe(plant.t, disp)
+        self.relay.observe(plant.t, self.probes.displacement(volts))
         if self.delay_samples:
             self._pending.append(current)
             current = self._pending.pop(0) if len(self._pending) > self.delay_samples else np.zeros(4)
@@ -115,11 +130,14 @@ def run_drop(params, catcher="ddcb", seed=0, after_drop=0.5, rtol=None, method=N
     recorder = Recorder(1.0 / rate, plant.t)
     levitate(plant, ctrl, pre_trigger, recorder)
     ctrl.relay.request_cut()
-    # wait for the lowest point (at most one revolution plus a sample)
-    limit = plant.t + 2 * math.pi / max(params.rotor.spin_speed, 1.0) + 2 * ts
+    # wait for the lowest point: one revolution plus a sample once the fit is locked; a fit that
+    # re-tunes to the running speed refills one revolution, one without lock gives up after
+    # LOCK_PATIENCE_REVOLUTIONS (then cuts)
+    revolutions = 2 + LOCK_PATIENCE_REVOLUTIONS
+    limit = plant.t + revolutions * 2 * math.pi / max(params.rotor.spin_speed, 1.0) + 2 * ts
     while ctrl.relay.state != "cut":
         if plant.t > limit:
-            raise RuntimeError("the orbit's lowest point was not found within one revolution")
+            raise RuntimeError(f"the orbit's lowest point was not found within {revolutions} revolutions")
         ctrl.step(plant)
         if ctrl.relay.state == "cut":
             break

@@ -19,13 +19,15 @@ _ROTOR_COLUMNS = [
     # V: ideal probes from truth_rows; sim_node's truth/signals carry the probe model's output
     # (noise, bandwidth) that the controller saw, when the `probe:` section makes them non-ideal
     "probe_x1_voltage", "probe_y1_voltage", "probe_x2_voltage", "probe_y2_voltage",
-    "rotor_angle", "rotor_speed",                                                 # rad, rad/s
+    # rad, rad/s: theta_r, the direction of the unbalance; the barycentre is the geometric centre
+    # (mean of the two journals) + e_r (cos theta_r, sin theta_r)
+    "rotor_angle", "rotor_speed",
     "amb_force_x1", "amb_force_y1", "amb_force_x2", "amb_force_y2",               # N
 ]
 _CB_COLUMNS = [
     "inner_race_angle", "inner_race_speed",          # rad, rad/s
     "intermediate_race_angle", "intermediate_race_speed",
-    "journal_x", "journal_y",                        # m, journal centre at the CB plane
+    "journal_x", "journal_y",                        # m, journal (geometric) centre at the CB plane
     "normal_force", "friction_force",                # N (eq. 11, 14; friction > 0 brakes the rotor)
     "contact_force_x", "contact_force_y",            # N, on the journal (eq. 13)
     "penetration", "slip_velocity",                  # m, m/s

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains, PowerRelay
-from amb_plant.scenario import static_control_current
+from amb_control import DiscretePid, PidGains
+from amb_plant.scenario import power_relay, static_control_current
 
 
 @dataclass
@@ -83,7 +83,7 @@ class ControllerCore:
         self.gains = (gains or PidGains.from_params(params, sample_rate)).validated()
         self.sample_time = self.gains.sample_time
         self.pid = DiscretePid(self.gains)
-        self.relay = PowerRelay((params.gravity.gx, params.gravity.gy), immediate=immediate_cut)
+        self.relay = power_relay(params, self.gains, immediate_cut)
         self.sensitivity = params.probe.sensitivity
         self.offset = 0.5 * params.amb.air_gap
         self.preload = preload
@@ -112,6 +112,7 @@ class ControllerCore:
         """Change PID/amplifier constants bumplessly; raises ValueError naming a bad value."""
         self.gains = self.gains.with_changes(**changes)
         self.pid.set_gains(self.gains)
+        self.relay.gains = self.gains          # the barycentre's lead follows the running gains
 
     def set_criteria(self, **changes) -> None:
         for name, value in changes.items():

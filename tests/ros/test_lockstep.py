@@ -65,5 +65,5 @@ class _Replay:
     def step(self, plant):
         c = self.ctrl
         current = c.pid.update(self.volts)
-        c.relay.observe(plant.t, plant.sensor_displacements())
+        c.relay.observe(plant.t, c.probes.displacement(self.volts))     # the probe signal, as step does
         plant.set_input(current, c.relay.zeta)

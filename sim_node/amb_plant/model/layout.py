@@ -5,13 +5,19 @@ says which entry is what. Module-level integers are compile-time constants for n
 
 State y (SI): rotor block, then one block per catcher bearing (0 = left at z = -l_b,
 1 = right at z = +l_b).
+
+The rotor's (x, y) is its geometric centre (the spin axis, the centre of the journal and probe
+surfaces) at the axial station of the mass centre, z = 0, not the barycentre: eq. 6 applies the
+unbalance as a force m_r e_r w^2 (cos theta_r, sin theta_r) on it, which is the equation of motion
+of the geometric centre (the paper calls its x "the barycenter"). The barycentre is at
+(x + e_r cos theta_r, y + e_r sin theta_r); at 200 Hz its orbit leads this one by 41.2 deg.
 """
 from __future__ import annotations
 
 import numpy as np
 
 # ---- rotor block ------------------------------------------------------------------------
-X, Y, TILT_X, TILT_Y = 0, 1, 2, 3            # mass-centre displacement (m), tilts (rad)
+X, Y, TILT_X, TILT_Y = 0, 1, 2, 3            # geometric centre at z = 0 (m, see above), tilts (rad)
 VX, VY, TILT_RATE_X, TILT_RATE_Y = 4, 5, 6, 7
 SPIN_ANGLE, SPIN_SPEED = 8, 9                # theta_r (rad), omega = d theta_r/dt (rad/s)
 ROTOR_SIZE = 10

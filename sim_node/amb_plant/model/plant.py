@@ -336,12 +336,14 @@ class Plant:
 
     # ---- observations -------------------------------------------------------------------
     def journal_position(self, z: float) -> tuple[float, float]:
-        """Rotor centre (m) at axial position z: x + z theta_y, y - z theta_x."""
+        """Geometric centre of the rotor (its axis, m) at axial position z: x + z theta_y,
+        y - z theta_x (the barycentre is e_r (cos theta_r, sin theta_r) off the axis, at z = 0)."""
         y = self.y
         return y[L.X] + z * y[L.TILT_Y], y[L.Y] - z * y[L.TILT_X]
 
     def sensor_displacements(self) -> np.ndarray:
-        """Rotor displacement at the probe planes z = -l_s, +l_s: (x1, y1, x2, y2) (m)."""
+        """Displacement of the rotor's geometric centre at the probe planes z = -l_s, +l_s:
+        (x1, y1, x2, y2) (m), what the probes measure (the surface, not the barycentre)."""
         ls = self.params.rotor.sensor_offset
         x1, y1 = self.journal_position(-ls)
         x2, y2 = self.journal_position(ls)

@@ -6,7 +6,9 @@ powers, ball statistics) for one state. Layout of y, p, u and aux: :mod:`amb_pla
 Physics, per the paper and ``MODEL.md``:
 
 * rigid 4-DOF rotor (eq. 6) with gyroscopic coupling +-omega J_z, stations x(z) = x + z theta_y,
-  y(z) = y - z theta_x; moments of a force at z: M_x = -z F_y, M_y = z F_x;
+  y(z) = y - z theta_x; moments of a force at z: M_x = -z F_y, M_y = z F_x; (x, y) is the
+  geometric centre at the mass-centre station (the barycentre is e_r (cos th, sin th) away, hence
+  the unbalance as an applied force below; layout.py);
 * spin: J_z domega/dt = -R_r (F_t1 + F_t2) (eq. 10, sign so that friction decelerates);
 * unbalance m_r e_r (w^2 cos th + dw/dt sin th, w^2 sin th - dw/dt cos th), gravity -m_r g;
 * AMB per axis at z = -+l_a: zeta (k_x x_a + k_i i_c) (eqs. 2, 6), zeta = 0 after the cut;

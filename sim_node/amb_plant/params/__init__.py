@@ -76,6 +76,8 @@ _SPECS: tuple[_Spec, ...] = (
     _f("controller.setpoint_V", "controller.setpoint", 1.0, -10.0, 10.0, "V", True),
     _f("controller.sample_rate_hz", "controller.sample_rate", 1.0, 1e3, 1e6, "Hz", True),
     _f("controller.current_limit_A", "controller.current_limit", 1.0, *_POS, "A"),
+    _Spec("controller.cut_reference", "controller.cut_reference", 1.0, 0, 0, "", kind="choice",
+          choices=("probe_centre", "mass_centre")),
     # probe
     _f("probe.sensitivity_V_per_mm", "probe.sensitivity", 1e3, *_POS, "V/mm"),
     _f("probe.noise_rms_mV", "probe.noise_rms", 1e-3, 0.0, 1e4, "mV", True),

@@ -48,11 +48,25 @@ controller:
   # ASSUMPTION: differential coils with bias I0 cannot drive a control current above I0 in
   # magnitude (one coil current would become negative): the amplifier saturates at |i_c| = I0.
   current_limit_A: 1.0
+  # ASSUMPTION: the point whose lowest pass triggers the power cut (section 4: "when the barycenter
+  # of rotor crosses the vertical axis at the lower point"). The relay finds it on the synchronous
+  # component of the probe signal (fit over the last revolution; amb_control/relay.py).
+  #   probe_centre: the rotor centre the probes see (mean of the two probe planes, eq. 7), i.e. the
+  #     geometric centre. The state x of eq. 6 is this point: the unbalance enters eq. 6 as an
+  #     applied force, which is the equation of the geometric centre, although the paper calls x
+  #     the barycenter. So the paper's simulation cut here. Default.
+  #   mass_centre: the barycentre, geometric centre + e_r (cos theta_r, sin theta_r): the paper's
+  #     words. Its orbit leads the probe centre's by arg(k + j w c) of eq. 4 for the sampled
+  #     controller (41.2 deg, 0.57 ms at 200 Hz), which the controller adds to the fitted phase
+  #     (it knows no rotor angle).
+  cut_reference: probe_centre
 
 probe:
   # Eddy-current probes at the two sensor planes (the controller's and the DAQ's signal).
   sensitivity_V_per_mm: 20.0         # G_s = 20 kV/m, section 2
-  noise_rms_mV: 0.0                  # ASSUMPTION: ideal probes by default (set > 0 to add noise)
+  # ASSUMPTION: ideal probes by default (set > 0 to add white noise, rms per channel; the controller,
+  # its power-cut trigger and the DAQ all see the noisy signal)
+  noise_rms_mV: 0.0
   bandwidth_hz: 0.0                  # ASSUMPTION: 0 = no probe low-pass (ideal)
 
 contact:
