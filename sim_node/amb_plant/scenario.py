@@ -13,36 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from amb_control import BearingConstants, DiscretePid, PidGains, PowerRelay
+from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
 from amb_control.relay import LOCK_PATIENCE_REVOLUTIONS
 
-from .elements.amb import MagneticBearing
 from .model import layout as L
 from .model.plant import Plant, Recorder
 from .sensors import EddyCurrentProbes
 from .truth import truth_rows
-
-
-def static_control_current(params) -> np.ndarray:
-    """Control currents (A, x1 y1 x2 y2) that carry the rotor's weight at the centred position.
-
-    Each AMB carries half the weight: k_i i_c = m_r g / 2 per axis (eq. 2 with x = 0).
-    """
-    ki = MagneticBearing.from_params(params).k_i
-    m = params.rotor.mass
-    gx, gy = params.gravity.gx, params.gravity.gy
-    return np.array([m * gx / 2, m * gy / 2, m * gx / 2, m * gy / 2]) / ki
-
-
-def power_relay(params, gains: PidGains, immediate: bool = False) -> PowerRelay:
-    """The power relay every placement runs: trigger on the probe signal at the reference point
-    ``controller.cut_reference``, starting from the nominal running speed ``rotor.spin_speed_hz``,
-    with the magnet constants of eq. 2 for the barycentre's lead (``gains``: the controller's)."""
-    magnet = MagneticBearing.from_params(params)
-    return PowerRelay((params.gravity.gx, params.gravity.gy), gains.sample_time, params.rotor.spin_speed,
-                      params.controller.cut_reference, gains=gains,
-                      bearing=BearingConstants(magnet.k_x, magnet.k_i, params.probe.sensitivity),
-                      immediate=immediate)
 
 
 class EmbeddedController:
@@ -52,7 +29,7 @@ class EmbeddedController:
         self.gains = PidGains.from_params(params, sample_rate)
         self.sample_time = self.gains.sample_time
         self.pid = DiscretePid(self.gains)
-        self.relay = power_relay(params, self.gains, immediate_cut)
+        self.relay = PowerRelay.from_params(params, self.gains, immediate_cut)
         self.probes = EddyCurrentProbes.from_params(params, self.sample_time, np.random.default_rng(seed))
         self.delay_samples = int(delay_samples)
         self._pending: list[np.ndarray] = []

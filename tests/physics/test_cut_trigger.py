@@ -28,10 +28,10 @@ from amb_control import PidGains, PowerRelay, SynchronousFit, mass_centre_lead
 from amb_control.synchronous import RETUNE_FRACTION
 from amb_plant import ParameterError, load_parameters
 from amb_plant.model import layout as L
-from amb_plant.scenario import power_relay, prepare_levitated, run_drop
+from amb_plant.scenario import prepare_levitated, run_drop
 from amb_plant.sensors import EddyCurrentProbes
 from amb_plant.truth import COLUMN
-from sim_node.controller_core import ControllerCore
+from controller_node.controller_core import ControllerCore
 
 NOISE_MV = 5.0
 RATIO_MIN = 0.995
@@ -151,8 +151,8 @@ def test_mass_centre_reference_cuts_at_the_barycentre_lowest_point(noisy, seed):
     ratio, lag = _at_cut(params, t, *bary, t_cut, omega)
     assert ratio >= RATIO_MIN and -0.5 * ts <= lag <= 1.5 * ts, (ratio, lag)
     _, lag_geo = _at_cut(params, t, *geo, t_cut, omega)
-    lead = mass_centre_lead(PidGains.from_params(params), power_relay(params, PidGains.from_params(params)).bearing,
-                            omega)
+    gains = PidGains.from_params(params)
+    lead = mass_centre_lead(gains, PowerRelay.from_params(params, gains).bearing, omega)
     assert math.degrees(lead) == pytest.approx(41.2, abs=0.1)
     assert lag_geo == pytest.approx(lag - lead / omega, abs=2e-6)
 
@@ -188,7 +188,7 @@ def test_barycentre_lead_is_newton_on_the_bearing_force(f_hz):
         return a - 1j * b
     measured = np.angle(phasor(x + e * np.cos(th)) / phasor(x))
     gains = PidGains.from_params(params)
-    model = mass_centre_lead(gains, power_relay(params, gains).bearing, w)
+    model = mass_centre_lead(gains, PowerRelay.from_params(params, gains).bearing, w)
     assert math.degrees(measured) == pytest.approx(math.degrees(model), abs=0.05)
 
 

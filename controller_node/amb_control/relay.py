@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from amb_params.magnet import current_gain, displacement_stiffness
 
 from .synchronous import SynchronousFit
 
@@ -140,6 +141,16 @@ class PowerRelay:
         self.fit = SynchronousFit(sample_time, spin_speed) if spin_speed > 0 else None
         self.state = "energised"
         self._clear()
+
+    @classmethod
+    def from_params(cls, params, gains, immediate: bool = False) -> "PowerRelay":
+        """The relay every placement runs: gravity, nominal running speed ``rotor.spin_speed_hz``,
+        reference ``controller.cut_reference``, the magnet constants of eq. 2 and the probe gain
+        for the barycentre's lead; ``gains`` the controller's (sample time, PID)."""
+        bearing = BearingConstants(displacement_stiffness(params.amb), current_gain(params.amb),
+                                   params.probe.sensitivity)
+        return cls((params.gravity.gx, params.gravity.gy), gains.sample_time, params.rotor.spin_speed,
+                   params.controller.cut_reference, gains=gains, bearing=bearing, immediate=immediate)
 
     def _clear(self) -> None:
         self.cut_time: float | None = None

@@ -17,8 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains
-from amb_plant.scenario import power_relay, static_control_current
+from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
 
 
 @dataclass
@@ -83,7 +82,7 @@ class ControllerCore:
         self.gains = (gains or PidGains.from_params(params, sample_rate)).validated()
         self.sample_time = self.gains.sample_time
         self.pid = DiscretePid(self.gains)
-        self.relay = power_relay(params, self.gains, immediate_cut)
+        self.relay = PowerRelay.from_params(params, self.gains, immediate_cut)
         self.sensitivity = params.probe.sensitivity
         self.offset = 0.5 * params.amb.air_gap
         self.preload = preload
