@@ -62,14 +62,16 @@ def test_levitate_fail_drop_restore(params, observer, start_bench):
     for e in events:
         assert set(e) == {"t", "kind", "cb", "detail"}
     rows = observer.rows()
-    # the cut came at the lowest point of the orbit (the relay sees the maximum one sample late)
+    # the cut came at the lowest point of the orbit (the relay cuts 0..1 sample after it; the
+    # window holds that point twice, one revolution apart, so compare modulo the period)
     from amb_control import lowest_point_projection
     period = 2 * np.pi / params.rotor.spin_speed
     rev = _window(rows, t_cut - period, t_cut + 0.5 * ts)
     probes = rev[:, [C["probe_x1_voltage"], C["probe_y1_voltage"], C["probe_x2_voltage"], C["probe_y2_voltage"]]]
     disp = probes / params.probe.sensitivity - 0.5 * params.amb.air_gap
     down = [lowest_point_projection(d, (params.gravity.gx, params.gravity.gy)) for d in disp]
-    assert abs(rev[int(np.argmax(down)), C["t"]] - t_cut) <= 2.5 * ts
+    lag = (t_cut - rev[int(np.argmax(down)), C["t"]] + 0.5 * period) % period - 0.5 * period
+    assert abs(lag) <= 2.5 * ts, lag
     drop = _window(rows, t_cut, t_cut + 0.05)
     assert drop[:, [C["left_normal_force"], C["right_normal_force"]]].max() > 10.0   # N: real impacts
     forces = [np.hypot(w.wrench.force.x, w.wrench.force.y) for w in observer.contacts["left"] +
