@@ -26,6 +26,9 @@ Reference point of the cut (``controller.cut_reference``):
   m_r b'' = 2F gives B = 2 (k + j w c) X / (m_r w^2): the barycentre's orbit leads the probe
   centre's by arg(k + j w c), 41.2 deg (0.57 ms) at 200 Hz. k + j w c is evaluated from the
   controller's own discrete law at the measured running speed (:func:`bearing_dynamic_stiffness`).
+  It holds for the levitated rotor (no contact force) in the cylindrical whirl that the static
+  unbalance at the mass-centre plane drives (probe, AMB and mass-centre stations move alike);
+  the simulated loop matches it to 0.003 deg (tests/physics/test_cut_trigger.py).
 """
 from __future__ import annotations
 
@@ -139,6 +142,7 @@ class PowerRelay:
         self.bearing = bearing
         self.immediate = immediate
         self.fit = SynchronousFit(sample_time, spin_speed) if spin_speed > 0 else None
+        self._lead_cache = None
         self.state = "energised"
         self._clear()
 
@@ -184,10 +188,19 @@ class PowerRelay:
             self.fit.reset()
 
     def lead(self, omega: float) -> float:
-        """Phase (rad) by which the cut reference's orbit leads the probe centre's at w."""
-        if self.reference == "mass_centre":
-            return mass_centre_lead(self.gains, self.bearing, omega)
-        return 0.0
+        """Phase (rad) by which the cut reference's orbit leads the probe centre's at w.
+
+        Kept while the gains are the same and w moves by less than 1e-4 of itself (the lead moves
+        by ~0.001 deg then): the complex arithmetic of the sampled loop is the costliest part of
+        an armed sample."""
+        if self.reference != "mass_centre":
+            return 0.0
+        cached = self._lead_cache
+        if cached is not None and cached[0] is self.gains and abs(omega - cached[1]) <= 1e-4 * cached[1]:
+            return cached[2]
+        value = mass_centre_lead(self.gains, self.bearing, omega)
+        self._lead_cache = (self.gains, omega, value)
+        return value
 
     def observe(self, t: float, sensor_displacement) -> bool:
         """Feed one sample (probe displacements x1, y1, x2, y2 in m, as the controller computes them
@@ -216,8 +229,8 @@ class PowerRelay:
             if self._waited > LOCK_PATIENCE_REVOLUTIONS * fit.n:
                 return self._cut(t, "no synchronous whirl above the probe noise: cut at the next sample")
             return False
-        speed = fit.speed
-        psi = math.remainder(fit.phase + self.lead(speed), 2.0 * math.pi)
+        phase, speed = fit.estimate()
+        psi = math.remainder(phase + self.lead(speed), 2.0 * math.pi)
         previous = self._previous if self._previous is not None else psi - speed * self.sample_time
         self._previous = psi
         if previous < 0.0 <= psi and psi - previous < math.pi:

@@ -160,6 +160,13 @@ class SynchronousFit:
         """Running speed (rad/s) measured from the signal (the bin speed until two revolutions)."""
         return self.bin_speed + self.speed_offset
 
+    def estimate(self) -> tuple[float, float]:
+        """(phase, speed) together: :attr:`phase` and :attr:`speed` with one running-speed estimate."""
+        n = self.n
+        dw = self.speed_offset
+        phi = self.bin_phase + dw * (n - 1) * self.sample_time / 2
+        return math.remainder(phi, 2.0 * math.pi), self.bin_speed + dw
+
     @property
     def bin_phase(self) -> float:
         """Phase (rad, in (-pi, pi]) at the newest sample of the fit at the bin speed (the plain
@@ -174,6 +181,4 @@ class SynchronousFit:
         The bin phase plus dw (N - 1) Ts / 2. Since dw comes from the phasors of this and the
         previous revolution, this is in effect the mean of their two phases, extrapolated: its
         noise is 1/sqrt(2) of the single window's."""
-        n = self.n
-        phi = self.bin_phase + self.speed_offset * (n - 1) * self.sample_time / 2
-        return math.remainder(phi, 2.0 * math.pi)
+        return self.estimate()[0]
