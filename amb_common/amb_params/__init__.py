@@ -312,8 +312,20 @@ def load_parameters(path: str | Path | None = None,
     return p
 
 
+#: Samples per revolution the power-cut trigger's one-revolution fit accepts
+#: (amb_control.synchronous.MIN_SAMPLES, MAX_SAMPLES; tests/physics/test_cut_trigger.py checks they agree).
+TRIGGER_SAMPLES_PER_REVOLUTION = (8, 1 << 22)
+
+
 def _check_consistency(p: Parameters) -> None:
     """Relations between parameters that single ranges cannot express."""
+    spin_hz = p.rotor.spin_speed / (2.0 * math.pi)
+    lo, hi = TRIGGER_SAMPLES_PER_REVOLUTION
+    if spin_hz > 0 and not lo <= round(p.controller.sample_rate / spin_hz) <= hi:
+        raise ParameterError(
+            f"rotor.spin_speed_hz = {p.raw['rotor']['spin_speed_hz']!r} at controller.sample_rate_hz = "
+            f"{p.raw['controller']['sample_rate_hz']!r} gives {p.controller.sample_rate / spin_hz:.3g} samples per "
+            f"revolution: the power-cut trigger accepts [{lo}, {hi}]")
     if p.radial_clearance <= 0.0:
         raise ParameterError(
             f"contact.bore_radius_mm = {p.raw['contact']['bore_radius_mm']!r} must exceed "

@@ -295,6 +295,15 @@ def test_relay_without_a_synchronous_whirl_cuts_and_says_why():
     assert still.observe(0.0, [0.0] * 4) and "no whirl" in still.cut_note
 
 
+def test_trigger_window_is_validated_at_load():
+    from amb_control import synchronous
+    from amb_params import TRIGGER_SAMPLES_PER_REVOLUTION
+    assert TRIGGER_SAMPLES_PER_REVOLUTION == (synchronous.MIN_SAMPLES, synchronous.MAX_SAMPLES)
+    with pytest.raises(ParameterError, match=r"rotor.spin_speed_hz = 800.0 at controller.sample_rate_hz = 2000.0 "
+                                             r"gives 2.5 samples per revolution: the power-cut trigger accepts \[8, "):
+        load_parameters(overrides={"rotor.spin_speed_hz": 800.0, "controller.sample_rate_hz": 2000.0})
+
+
 def test_cut_reference_is_validated():
     with pytest.raises(ParameterError, match="controller.cut_reference = 'barycentre' is not accepted: "
                                              "choose one of probe_centre, mass_centre"):
