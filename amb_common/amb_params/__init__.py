@@ -76,6 +76,8 @@ _SPECS: tuple[_Spec, ...] = (
     _f("controller.setpoint_V", "controller.setpoint", 1.0, -10.0, 10.0, "V", True),
     _f("controller.sample_rate_hz", "controller.sample_rate", 1.0, 1e3, 1e6, "Hz", True),
     _f("controller.current_limit_A", "controller.current_limit", 1.0, *_POS, "A"),
+    _Spec("controller.cut_reference", "controller.cut_reference", 1.0, 0, 0, "", kind="choice",
+          choices=("probe_centre", "mass_centre")),
     # probe
     _f("probe.sensitivity_V_per_mm", "probe.sensitivity", 1e3, *_POS, "V/mm"),
     _f("probe.noise_rms_mV", "probe.noise_rms", 1e-3, 0.0, 1e4, "mV", True),
@@ -310,8 +312,20 @@ def load_parameters(path: str | Path | None = None,
     return p
 
 
+#: Samples per revolution the power-cut trigger's one-revolution fit accepts
+#: (amb_control.synchronous.MIN_SAMPLES, MAX_SAMPLES; tests/physics/test_cut_trigger.py checks they agree).
+TRIGGER_SAMPLES_PER_REVOLUTION = (8, 1 << 22)
+
+
 def _check_consistency(p: Parameters) -> None:
     """Relations between parameters that single ranges cannot express."""
+    spin_hz = p.rotor.spin_speed / (2.0 * math.pi)
+    lo, hi = TRIGGER_SAMPLES_PER_REVOLUTION
+    if spin_hz > 0 and not lo <= round(p.controller.sample_rate / spin_hz) <= hi:
+        raise ParameterError(
+            f"rotor.spin_speed_hz = {p.raw['rotor']['spin_speed_hz']!r} at controller.sample_rate_hz = "
+            f"{p.raw['controller']['sample_rate_hz']!r} gives {p.controller.sample_rate / spin_hz:.3g} samples per "
+            f"revolution: the power-cut trigger accepts [{lo}, {hi}]")
     if p.radial_clearance <= 0.0:
         raise ParameterError(
             f"contact.bore_radius_mm = {p.raw['contact']['bore_radius_mm']!r} must exceed "

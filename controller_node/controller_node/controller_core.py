@@ -82,7 +82,7 @@ class ControllerCore:
         self.gains = (gains or PidGains.from_params(params, sample_rate)).validated()
         self.sample_time = self.gains.sample_time
         self.pid = DiscretePid(self.gains)
-        self.relay = PowerRelay((params.gravity.gx, params.gravity.gy), immediate=immediate_cut)
+        self.relay = PowerRelay.from_params(params, self.gains, immediate_cut)
         self.sensitivity = params.probe.sensitivity
         self.offset = 0.5 * params.amb.air_gap
         self.preload = preload
@@ -111,6 +111,7 @@ class ControllerCore:
         """Change PID/amplifier constants bumplessly; raises ValueError naming a bad value."""
         self.gains = self.gains.with_changes(**changes)
         self.pid.set_gains(self.gains)
+        self.relay.gains = self.gains          # the barycentre's lead follows the running gains
 
     def set_criteria(self, **changes) -> None:
         for name, value in changes.items():
