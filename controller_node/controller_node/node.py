@@ -24,6 +24,7 @@ import time
 
 from sim_node.controller_ros import ControllerServices
 from sim_node.rosparams import declare, load_physics, physics_specs
+from sim_node.sim import publisher_clash
 
 
 class ControllerNode:
@@ -71,7 +72,10 @@ class ControllerNode:
         with core.lock:
             state, lev, radius, t = core.state, core.monitor.levitated, core.monitor.last_radius, core.last_t
         silent = None if st["last_sample_wall"] is None else now - st["last_sample_wall"]
-        if st["rate_mismatch"]:
+        counts, clash = publisher_clash(self.node, (self.inbox.sub.topic_name, self.pub.topic_name))
+        if clash:
+            level, message = D.ERROR, clash
+        elif st["rate_mismatch"]:
             level, message = D.WARN, st["rate_mismatch"]
         elif st["refused"]:
             level, message = D.WARN, f"{st['refused']} sensor samples refused: {st['last_refusal']}"
@@ -85,7 +89,8 @@ class ControllerNode:
                       sim_time_s=t, samples=st["samples"], samples_per_wall_s=st["rate"],
                       duplicate_samples=st["duplicates"], refused_samples=st["refused"],
                       last_refusal=st["last_refusal"], sessions=st["sessions"],
-                      seconds_since_last_sample="n/a" if silent is None else silent)
+                      seconds_since_last_sample="n/a" if silent is None else silent,
+                      **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
         ns = 0 if math.isnan(t) else int(round(t * 1e9))
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         self.diag_pub.publish(D.array(stamp, [D.status("amb/controller_node: loop", level, message, values)]))

@@ -228,6 +228,8 @@ class Bench:
         self.namespace = namespace
         self.procs: dict[str, NodeProcess] = {}
         self.affinity = dict(affinity or {})       # node -> CPUs it may run on (benchmarks)
+        self.stop_signals: dict[str, int] = {}    # node -> last signal stop() sent it
+        self.stop_grace = None
         self._tmp = None
 
     def command(self, name) -> list[str]:
@@ -270,13 +272,19 @@ class Bench:
         return None
 
     def stop(self, grace=15.0) -> dict:
-        """SIGINT all, then SIGTERM, then SIGKILL; returns {name: exit code}."""
+        """SIGINT all, then SIGTERM, then SIGKILL; returns {name: exit code}.
+
+        :attr:`stop_signals` then says, per node that was still running, the last signal it was
+        sent (SIGTERM or SIGKILL: it did not stop on SIGINT within ``grace`` seconds).
+        """
+        self.stop_grace = grace
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
             alive = [p for p in self.procs.values() if p.poll() is None]
             if not alive:
                 break
             for p in alive:
                 p.signal(sig)
+                self.stop_signals[p.name] = sig
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(p.poll() is None for p in alive):
                 time.sleep(0.05)
@@ -286,6 +294,32 @@ class Bench:
             self._tmp.cleanup()
             self._tmp = None
         return {n: p.poll() for n, p in self.procs.items()}
+
+    def ended_badly(self, codes: dict) -> dict:
+        """{node: reason} for every node of ``codes`` (from :meth:`stop`) that did not end cleanly.
+
+        Clean is exit code 0 (the nodes handle SIGINT/SIGTERM and exit 0, a recorder with its bag
+        finished). Anything else is named: a non-zero exit code (with the node's last line), death
+        by a signal, a node that had to be killed because it did not stop on SIGINT in time.
+        """
+        out = {}
+        for name, code in codes.items():
+            sent = self.stop_signals.get(name)
+            late = ""
+            if sent in (signal.SIGTERM, signal.SIGKILL):
+                late = f"; it did not stop within {self.stop_grace:g} s of SIGINT and was sent {signal.Signals(sent).name}"
+            if code is None:
+                out[name] = "still running after SIGKILL"
+            elif code < 0:
+                how = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+                why = " (before it could handle SIGINT: still starting up?)" if -code == signal.SIGINT else ""
+                out[name] = f"killed by {how}{why}{late}"
+            elif code > 0:
+                out[name] = f"exit code {code}{late} (last line: {self.procs[name].last_error()})"
+            elif late:
+                # exit 0 after SIGTERM: it stopped cleanly, late; not a failure
+                continue
+        return out
 
     def __enter__(self):
         return self.start()
@@ -382,6 +416,68 @@ def cmd_trigger(service: str, args) -> int:
     return 0 if ok else 1
 
 
+# ---- one bench per domain -------------------------------------------------------------------------
+#: the hardware-in-the-loop topics (relative to the namespace): one plant and one controller each
+LOOP_TOPICS = ("sensor_voltage", "control_current")
+#: wall seconds a new participant listens for an existing bench before amb-bench starts one.
+#: Discovery of a running bench on this machine (shared memory, loopback) took 0.2-0.6 s here;
+#: the margin is for a loaded machine. A bench found earlier ends the wait at once.
+GRAPH_WAIT_S = 3.0
+
+
+def bench_on_graph(nodes=tuple(NODES), namespace="/amb", wait=GRAPH_WAIT_S) -> list[str]:
+    """What of a bench is already on this process's ROS domain: [] if nothing, else descriptions.
+
+    Looks (for up to ``wait`` wall seconds, from a participant of its own) for nodes called
+    ``nodes`` in ``namespace`` and for publishers on the loop topics. A second plant or
+    controller on the same domain joins the first bench's loop (both controllers see both sample
+    streams), so ``amb-bench up`` refuses to start then.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    ns = "/" + namespace.strip("/")
+    ctx = Context()
+    # no rclpy signal handlers: Ctrl-C stays amb-bench's
+    rclpy.init(args=None, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    found: list[str] = []
+    try:
+        node = Node("amb_bench_graph_check", context=ctx, start_parameter_services=False, enable_rosout=False)
+        deadline = time.monotonic() + wait
+        present: set[str] = set()
+        pubs = dict.fromkeys(LOOP_TOPICS, 0)
+        while True:
+            present |= {f"{ns}/{n}" for n, where in node.get_node_names_and_namespaces()
+                        if where == ns and n in nodes}
+            for t in LOOP_TOPICS:
+                pubs[t] = max(pubs[t], node.count_publishers(f"{ns}/{t}"))
+            found = ([f"nodes {', '.join(sorted(present))}"] if present else []) + \
+                [f"{n} publisher{'s' if n > 1 else ''} on {ns}/{t}" for t, n in pubs.items() if n]
+            if found:
+                # the rest of that bench arrives within moments: name all of it
+                deadline = min(deadline, time.monotonic() + 1.0)
+            if time.monotonic() >= deadline:
+                return found
+            time.sleep(0.05)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def refuse_if_bench_running(prog: str, nodes) -> None:
+    """Exit (code 2, one line naming the domain) when a bench is on this domain already."""
+    found = bench_on_graph(nodes)
+    if found:
+        domain = os.environ.get("ROS_DOMAIN_ID") or "0 (ROS_DOMAIN_ID unset)"
+        print(f"{prog}: refused: a bench is already running on ROS_DOMAIN_ID={domain} ({'; '.join(found)}); "
+              f"stop it, or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+
+
 # ---- up ------------------------------------------------------------------------------------------
 def cmd_up(args) -> int:
     sets = _parse_sets(args.set)
@@ -390,6 +486,8 @@ def cmd_up(args) -> int:
         sets["daq_node.catcher"] = args.catcher
     nodes = ["sim_node", "controller_node"] + ([] if args.no_daq else ["daq_node"])
     bench = Bench(args.params, sets, nodes)
+    # a second bench on this domain would share the first one's loop: refuse before starting any node
+    refuse_if_bench_running("amb-bench", nodes)
     stop = {"sig": None}
 
     def on_signal(signum, _frame):
@@ -401,6 +499,7 @@ def cmd_up(args) -> int:
     print(f"amb-bench: {network_summary(bench.env)}", flush=True)
     bench.start()
     code = 0
+    ended = None
     while stop["sig"] is None:
         ended = bench.check()
         if ended is not None:
@@ -415,10 +514,15 @@ def cmd_up(args) -> int:
         time.sleep(0.1)
     if stop["sig"] is not None:
         print("amb-bench: stopping (Ctrl-C)", flush=True)
-    codes = bench.stop()
-    bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, None)}
+    codes = bench.stop(grace=args.stop_grace)
     print("amb-bench: stopped: " + ", ".join(f"{n} exit {c}" for n, c in codes.items()), flush=True)
-    return code or (1 if bad and stop["sig"] is None else 0)
+    # whatever made us stop, a node that did not end cleanly (a bag left unfinished, a crash on
+    # the way down) makes the exit code non-zero, and each one is named
+    failed = ended[0] if ended is not None and ended[1] != 0 else None
+    bad = {n: why for n, why in bench.ended_badly(codes).items() if n != failed}
+    for name, why in bad.items():
+        print(f"amb-bench: {name} did not stop cleanly: {why}", file=sys.stderr, flush=True)
+    return 1 if code or bad else 0
 
 
 # ---- demo ----------------------------------------------------------------------------------------
@@ -521,6 +625,7 @@ def cmd_demo(args) -> int:
         return 2
     # amb-analyze with this interpreter: no dependence on PATH (make demo runs .venv/bin/amb-bench)
     analyze = [sys.executable, "-m", "amb_daq.report"]
+    refuse_if_bench_running("amb-bench demo", tuple(NODES))
     Path(args.bags).mkdir(parents=True, exist_ok=True)
     bags = {}
     for catcher in ("ddcb", "sdcb"):
@@ -543,6 +648,9 @@ def main(argv=None) -> int:
     up.add_argument("--catcher", choices=("ddcb", "sdcb"))
     up.add_argument("--no-daq", action="store_true", help="start only sim_node and controller_node")
     up.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="parameter override for one node")
+    up.add_argument("--stop-grace", type=float, default=15.0, metavar="SECONDS",
+                    help="on Ctrl-C, wall seconds each node gets to stop on SIGINT before SIGTERM (then SIGKILL "
+                         "5 s later); default 15")
     for name, help_ in (("fail", "cut the AMB power (/amb/fail)"), ("restore", "re-levitate (/amb/restore)")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--timeout", type=float, default=120.0, help="wall seconds to wait for the answer")

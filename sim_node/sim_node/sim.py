@@ -90,6 +90,23 @@ def sim_specs(params):
     ]
 
 
+def publisher_clash(node, topics) -> tuple[dict, str]:
+    """({topic: publishers on the graph}, '' or the ERROR message naming each topic written by
+    more than one publisher).
+
+    The loop topics have one writer each (the plant, the controller) and /clock has one (the
+    plant); more means a second bench (or a stray controller) on the same ROS domain, whose
+    samples and commands mix with this one's: the controllers see both sample streams.
+    """
+    counts = {t: node.count_publishers(t) for t in topics}
+    many = [f"{n} publishers on {t}" for t, n in counts.items() if n > 1]
+    if not many:
+        return counts, ""
+    return counts, ("; ".join(many) + ": another bench or controller on this ROS domain shares the loop "
+                    "(stop it, or move one bench to another ROS_DOMAIN_ID; a node killed moments ago stays "
+                    "on the graph until its DDS lease expires)")
+
+
 class _Stop(Exception):
     pass
 
@@ -203,6 +220,12 @@ class SimNode:
             self.sensor_pub = node.create_publisher(Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
             self._sensor_msg = Float64MultiArray()
             self.inbox = LS.Inbox(node, Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
+
+        # topics this plant must be the only writer of (or share with exactly one controller):
+        # a second writer is a second bench on the domain (README, "one bench per domain")
+        self._single_writer_topics = [self.clock_pub.topic_name]
+        if not self.embedded:
+            self._single_writer_topics += [self.sensor_pub.topic_name, self.inbox.sub.topic_name]
 
         # ---- truth batch layout (fixed) --------------------------------------------------------
         self.columns = TRUTH_COLUMNS
@@ -441,8 +464,11 @@ class SimNode:
         if now > t0:
             st["rate"] = (st["samples"] - n0) / (now - t0)
         self._rate_mark = (now, st["samples"])
+        counts, clash = publisher_clash(self.node, self._single_writer_topics)
         if st["integrator_failures"]:
             level, message = D.ERROR, "integrator failure: the plant stopped"
+        elif clash:
+            level, message = D.ERROR, clash
         elif st["degraded"]:
             level, message = D.ERROR, "controller timed out: amplifier power lost, running paced"
         elif st["waiting_since"] is not None:
@@ -456,7 +482,8 @@ class SimNode:
                       sample=self.k, sim_time_s=t, sample_rate_hz=self.rate, samples_per_wall_s=st["rate"],
                       controller_timeouts=st["timeouts"], refused_commands=st["refused"],
                       last_refusal=st["last_refusal"], stale_commands=st["stale"],
-                      integrator_failures=st["integrator_failures"], power="on" if self.powered else "off")
+                      integrator_failures=st["integrator_failures"], power="on" if self.powered else "off",
+                      **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
         msg = D.array(self._stamp(t), [D.status("amb/sim_node: lockstep", level, message, values)])
         self.diag_pub.publish(msg)
 

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -77,8 +78,8 @@ def test_a_silent_controller_is_amplifier_power_loss(params, observer, start_ben
     assert ended is None, f"sim_node keeps running after the timeout: {ended}"
 
 
-def _amb_bench(domain, *args, **kw):
-    env = {**os.environ, **domain.env()}
+def _amb_bench(domain, *args, env=None, **kw):
+    env = {**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1", **(env or {})}
     return subprocess.Popen([sys.executable, "-m", "sim_node.bringup", *args], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, **kw)
 
@@ -109,6 +110,87 @@ def test_amb_bench_up_fail_and_ctrl_c(domain, observer):
         out, _ = p.communicate(timeout=60)
         assert p.returncode == 0, out
         assert "stopped: sim_node exit 0, controller_node exit 0" in out
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+# a controller_node that misbehaves on the way down (found first on PYTHONPATH, ahead of the real one)
+_STAND_IN = '''"""Stand-in controller_node for the Ctrl-C tests: STAND_IN=exit5 exits 5 on SIGINT (a node whose
+shutdown fails), STAND_IN=hang ignores SIGINT and SIGTERM (a node that has to be killed)."""
+import os
+import signal
+import time
+
+mode = os.environ["STAND_IN"]
+if mode == "exit5":
+    signal.signal(signal.SIGINT, lambda *_: (print("stand-in: SIGINT, exiting 5", flush=True), os._exit(5)))
+else:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+print("stand-in controller up", flush=True)
+while True:
+    time.sleep(0.1)
+'''
+
+
+def _up_until(domain, ready, env=None, args=()):
+    """amb-bench up --no-daq (the user's command); (process, its lines so far, reader) once ``ready(lines)``."""
+    p = _amb_bench(domain, "up", "--no-daq", *args, start_new_session=True, env=env)
+    lines: list[str] = []
+
+    def read():
+        for line in p.stdout:
+            lines.append(line.rstrip("\n"))
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    deadline = time.monotonic() + STARTUP_S
+    while not ready(lines):
+        assert p.poll() is None, lines
+        assert time.monotonic() < deadline, f"amb-bench up not ready: {lines}"
+        time.sleep(0.1)
+    return p, lines, reader
+
+
+def test_ctrl_c_exits_non_zero_and_names_a_node_that_exits_badly_on_sigint(domain, tmp_path):
+    pkg = tmp_path / "controller_node"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "node.py").write_text(_STAND_IN)
+    env = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}", "STAND_IN": "exit5"}
+    p, lines, reader = _up_until(domain, lambda ls: any("stand-in controller up" in ln for ln in ls) and
+                                 any("waiting for a controller" in ln for ln in ls), env=env)
+    try:
+        p.send_signal(signal.SIGINT)
+        p.wait(60)
+        reader.join(5)
+        out = "\n".join(lines)
+        assert p.returncode == 1, out
+        assert "stopped: sim_node exit 0, controller_node exit 5" in out, out
+        assert "controller_node did not stop cleanly: exit code 5 (last line: stand-in: SIGINT, exiting 5)" in out, out
+        assert "sim_node did not stop cleanly" not in out, out
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, observer):
+    p, lines, reader = _up_until(domain, lambda ls: any("controller answered" in ln for ln in ls),
+                                 args=("--stop-grace", "2"))
+    try:
+        ok, message = observer.trigger("restore")
+        assert ok, message
+        import psutil
+        (ctrl,) = [c for c in psutil.Process(p.pid).children() if "controller_node.node" in " ".join(c.cmdline())]
+        ctrl.suspend()                 # SIGSTOP: it can no longer handle SIGINT or SIGTERM, only be killed
+        p.send_signal(signal.SIGINT)
+        p.wait(60)
+        reader.join(5)
+        out = "\n".join(lines)
+        assert p.returncode == 1, out
+        assert "stopped: sim_node exit 0, controller_node exit -9" in out, out
+        assert ("controller_node did not stop cleanly: killed by SIGKILL; it did not stop within 2 s of SIGINT "
+                "and was sent SIGKILL") in out, out
     finally:
         if p.poll() is None:
             p.kill()
