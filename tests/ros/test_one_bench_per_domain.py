@@ -99,7 +99,7 @@ def test_a_second_amb_bench_up_is_refused_naming_the_domain_and_the_first_bench_
 
 def test_a_second_writer_on_a_loop_topic_is_an_error_on_diagnostics(domain, observer, start_bench):
     from std_msgs.msg import Float64MultiArray
-    from sim_node import lockstep as LS
+    from amb_ros import lockstep as LS
 
     start_bench()
     ok, message = observer.trigger("restore")
