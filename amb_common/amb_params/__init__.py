@@ -67,6 +67,7 @@ _SPECS: tuple[_Spec, ...] = (
     _f("amb.mu0_uH_per_m", "amb.mu0", 1e-6, *_POS, "uH/m"),
     _f("amb.air_gap_mm", "amb.air_gap", 1e-3, *_POS, "mm"),
     _f("amb.bias_current_A", "amb.bias_current", 1.0, 0.0, 50.0, "A", True),
+    _f("amb.command_current_limit_per_bias", "amb.command_current_limit_per_bias", 1.0, 0.0, 100.0, "x I0"),
     # controller
     _f("controller.Kp", "controller.kp", 1.0, 0.0, 1e3, "V/V", True),
     _f("controller.Ki_per_s", "controller.ki", 1.0, 0.0, 1e6, "1/s", True),
@@ -198,6 +199,12 @@ class Parameters:
     def radial_clearance(self) -> float:
         """Rotor-inner race radial clearance R_b - R_r (m), eq. 11."""
         return self.contact.bore_radius - self.rotor.journal_radius
+
+    @property
+    def command_current_limit(self) -> float:
+        """Largest |i_c| (A) the plant accepts from a controller: amb.command_current_limit_per_bias x I0
+        (eq. 2's linear law needs |i_c| <= I0)."""
+        return self.amb.command_current_limit_per_bias * self.amb.bias_current
 
     def bearing_radial_clearance(self, layer: str) -> float:
         """Radial internal clearance of a bearing layer (m), used in eq. 19."""

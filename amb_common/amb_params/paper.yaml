@@ -30,6 +30,13 @@ amb:
   # ASSUMPTION: Table 1 lost the bias current. 1.0 A gives k_x = 2.66e5 N/m, k_i = 66.6 N/A and
   # a bias flux density mu0*N*I0/(2*x0) = 0.33 T, typical of a small radial AMB.
   bias_current_A: 1.0
+  # ASSUMPTION: the largest |control current| the plant accepts from a controller, as a multiple of
+  # I0. The linearised force law (eq. 2, F = k_x x + k_i i_c) holds only while both coils of the
+  # differential pair carry current, |i_c| <= I0 (controller.current_limit_A saturates the
+  # amplifier there too). sim_node refuses a command beyond it and holds the last good one (ROS
+  # parameter command_current_limit_A, default this x bias_current_A); the plant's model is never
+  # driven outside the law it implements.
+  command_current_limit_per_bias: 1.0
 
 controller:
   # Eq. 1: v_s = (0.5*x0 + x)*G_s, v_c = 2.5 V - v_s, i_c = G_a*G_c(s)*v_c.

@@ -26,7 +26,8 @@
     truth_period_s: 0.001         # truth/signals batch period (one row per control sample)
     state_period_s: 0.001         # joint states, contact wrenches, journal positions
     duration_s: 0.0               # 0 = run until stopped
-    command_current_limit_A: 10.0
+    # command_current_limit_A: refuse commands above it; unset = paper.yaml
+    # amb.command_current_limit_per_bias x amb.bias_current_A (= I0 = 1 A, where eq. 2's linear law ends)
     startup_subscribers: 0        # lockstep: wait for this many sensor_voltage readers before sample 0
 
 /**/controller_node:

@@ -20,7 +20,23 @@ def _window(rows, t0, t1):
     return rows[(t >= t0) & (t < t1)]
 
 
+def _loop_rows(observer):
+    """/amb/truth/loop (LOOP_COLUMNS: t, k, 4 volts, 4 currents held, 4 switches) on the observer's node."""
+    from std_msgs.msg import Float64MultiArray
+    batches = []
+    observer.node.create_subscription(Float64MultiArray, "/amb/truth/loop", lambda m: batches.append(
+        np.asarray(m.data).reshape(m.layout.dim[0].size, m.layout.dim[1].size)), 200)
+    return batches
+
+
+def _sim_values(observer):
+    with observer.lock:
+        msgs = list(observer.diagnostics)
+    return [{kv.key: kv.value for kv in s.values} for m in msgs for s in m.status if s.name == "amb/sim_node: lockstep"]
+
+
 def test_levitate_fail_drop_restore(params, observer, start_bench):
+    loop = _loop_rows(observer)
     b = start_bench()
     clearance = params.radial_clearance
     ts = 1.0 / params.controller.sample_rate
@@ -91,6 +107,14 @@ def test_levitate_fail_drop_restore(params, observer, start_bench):
     for cb in ("left", "right"):
         assert orbit_radius(after, TRUTH_COLUMNS, cb).max() < 0.3 * clearance
     assert "restore" in observer.kinds()
+    # the lift off the catchers saturates the amplifier at I0 = the plant's command limit
+    # (paper.yaml: |i_c| <= I0 on both sides), and the plant refused none of those commands
+    t_on = [e["t"] for e in observer.events if e["kind"] == "restore"][0]
+    held = np.concatenate(list(loop))
+    lift = held[(held[:, 0] >= t_on) & (held[:, 0] <= t_lev)]
+    assert lift.shape[0] > 0 and np.abs(lift[:, 6:10]).max() == params.amb.bias_current
+    observer.wait_for(lambda: _sim_values(observer) and _sim_values(observer)[-1]["sample"] != "0", 10, "status")
+    assert _sim_values(observer)[-1]["refused_commands"] == "0"
     ok, message = observer.trigger("restore")
     assert ok and message.startswith("already levitated")
     assert_alive(b)

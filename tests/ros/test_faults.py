@@ -176,21 +176,69 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_exits_badly_on_sigint(domai
 
 def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, observer):
     p, lines, reader = _up_until(domain, lambda ls: any("controller answered" in ln for ln in ls),
-                                 args=("--stop-grace", "2"))
+                                 args=("--stop-grace", "8"))
     try:
         ok, message = observer.trigger("restore")
         assert ok, message
         import psutil
         (ctrl,) = [c for c in psutil.Process(p.pid).children() if "controller_node.node" in " ".join(c.cmdline())]
-        ctrl.suspend()                 # SIGSTOP: it can no longer handle SIGINT or SIGTERM, only be killed
+        # SIGSTOP: it can no longer handle SIGINT or SIGTERM, only be killed. (sim_node, whose reliable
+        # reader is frozen, takes ~3 s to stop: the grace of 8 s leaves it room)
+        ctrl.suspend()
         p.send_signal(signal.SIGINT)
         p.wait(60)
         reader.join(5)
         out = "\n".join(lines)
         assert p.returncode == 1, out
         assert "stopped: sim_node exit 0, controller_node exit -9" in out, out
-        assert ("controller_node did not stop cleanly: killed by SIGKILL; it did not stop within 2 s of SIGINT "
+        assert ("controller_node did not stop cleanly: killed by SIGKILL; it did not stop within 8 s of SIGINT "
                 "and was sent SIGKILL") in out, out
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def _paper_yaml():
+    import yaml
+    from amb_params import DEFAULT_PARAMETERS_FILE
+    return yaml.safe_load(DEFAULT_PARAMETERS_FILE.read_text())
+
+
+def test_the_command_current_limit_is_i0_a_command_at_it_is_held_the_next_float_refused(observer, start_bench):
+    """The plant's default limit is I0 (paper.yaml, read here as text: bias_current_A x
+    command_current_limit_per_bias), where eq. 2's linear force law ends (it was 10 A = 10 I0).
+    A command of exactly I0 is held; the next float above it is refused, the I0 command held for
+    that sample, and /diagnostics names the value and the accepted range."""
+    from std_msgs.msg import Float64MultiArray
+    amb = _paper_yaml()["amb"]
+    i0 = amb["bias_current_A"] * amb["command_current_limit_per_bias"]
+    assert i0 == 1.0
+    over = float(np.nextafter(i0, 2.0 * i0))
+    at = {300: lambda k: [k, k / RATE, i0, -i0, i0, -i0, 1, 1, 1, 1],
+          301: lambda k: [k, k / RATE, over, 0.0, 0.0, 0.0, 1, 1, 1, 1]}
+    loop = []
+    observer.node.create_subscription(Float64MultiArray, "/amb/truth/loop", lambda m: loop.append(
+        np.asarray(m.data).reshape(m.layout.dim[0].size, m.layout.dim[1].size)), 200)
+    MiniController(observer.node, 1.0 / RATE, misbehave=lambda k: at[k](k) if k in at else None)
+    b = start_bench({"sim_node.sample_rate_hz": RATE, "sim_node.startup_subscribers": 1}, nodes=("sim_node",))
+    # while it runs (the 1 Hz status; the last one of a node that exits may not get out)
+    observer.wait_for(lambda: any(v.get("refused_commands") == "1" for _, _, v in _sim_status(observer)), STARTUP_S,
+                      "diagnostics reporting the refused command")
+    assert b.check() is None, "the plant keeps running"
+    _level, _message, values = [s for s in _sim_status(observer) if s[2].get("refused_commands") == "1"][-1]
+    assert values["last_refusal"] == f"control_current i_x1 = {over!r} A is out of range: accepted [-1, 1] A"
+    observer.wait_for(lambda: sum(len(r) for r in list(loop)) >= 400, 10, "the loop batches")
+    rows = np.concatenate(list(loop))
+    by_k = {int(r[1]): r for r in rows}
+    np.testing.assert_array_equal(by_k[300][6:10], [i0, -i0, i0, -i0])       # at the limit: held
+    np.testing.assert_array_equal(by_k[301][6:10], [i0, -i0, i0, -i0])       # above: refused, last good held
+    assert abs(by_k[302][6]) < i0, "the next good command is held again"
+
+
+def test_the_command_current_limit_follows_the_bias_current():
+    """With I0 overridden (1.2 A) the plant's default limit is 1.2 A: one source, paper.yaml."""
+    from amb_params import load_parameters
+    from sim_node.sim import sim_specs
+    for bias in (1.0, 1.2):
+        spec = {s.name: s for s in sim_specs(load_parameters(overrides={"amb.bias_current_A": bias}))}
+        assert spec["command_current_limit_A"].default == bias * _paper_yaml()["amb"]["command_current_limit_per_bias"]
