@@ -32,6 +32,16 @@ JOINT_STATES_TOPIC = "truth/joint_states"
 CONTACT_TOPICS = ("truth/contact_left", "truth/contact_right")
 JOURNAL_TOPICS = ("truth/journal_left", "truth/journal_right")
 EVENTS_TOPIC = "events"
+#: The plant's state, latched: one message per state change (PLANT_STATE_KINDS), each complete
+#: (session start, power, the latest event of every state kind), so a late joiner's one message
+#: holds what the ~1,000 events of a drop push out of ``events``' history
+PLANT_STATE_TOPIC = "plant_state"
+PLANT_STATE_KINDS = ("start", "power_cut", "restore", "controller_timeout", "controller_recovered",
+                     "integrator_failure")
+#: geometry_msgs/TransformStamped, one per static frame, latched (tf2_msgs, where /tf_static
+#: lives, is not among the PyPI wheels; with a ROS install /tf_static is published as well)
+FRAMES_TOPIC = "frames"
+TF_STATIC_TOPIC = "/tf_static"
 FAIL_SERVICE = "fail"
 RESTORE_SERVICE = "restore"
 NAMESPACE = "amb"
@@ -49,9 +59,20 @@ LOOP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, histor
 #: Truth batches and the ~1 kHz truth topics: reliable, so a recorder sees every sample.
 TRUTH_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        durability=DurabilityPolicy.VOLATILE)
-#: Events: reliable + transient local, so a late joiner (a recorder, a test) gets the history.
+#: Events: reliable + transient local, so a late joiner (a recorder, a test) gets the last 100 (a
+#: drop emits ~1,000 contact/slip/stick events: the state changes are on PLANT_STATE_TOPIC).
 EVENTS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The plant state: reliable, transient local, keep last 1 (each message is the whole state).
+PLANT_STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def static_frames_qos(n: int) -> QoSProfile:
+    """Latched static frames: reliable, transient local, ``n`` kept (one message per frame on
+    FRAMES_TOPIC; tf2's static broadcaster keeps 1 TFMessage holding them all on /tf_static)."""
+    return QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class NotExecuted(CallbackGroup):

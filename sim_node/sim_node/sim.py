@@ -21,6 +21,7 @@ positions per catcher bearing, and events.
 from __future__ import annotations
 
 import array
+import importlib.util
 import json
 import math
 import sys
@@ -28,6 +29,7 @@ import time
 
 import numpy as np
 
+from amb_plant.frames import CB_FRAMES, ROTOR_FRAME, static_frames
 from amb_ros.runner import EXIT_OK, run_node
 
 ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
@@ -91,6 +93,29 @@ def sim_specs(params):
     ]
 
 
+class PlantState:
+    """The plant's state as ``plant_state`` carries it (JSON), rebuilt at every state change.
+
+    ``{"t", "kind", "cb", "detail"}`` of the change (as on ``events``), ``power`` ("on"/"off"
+    after it), ``session`` (the ``start`` event of this plant session), ``last`` (kind -> the
+    latest event of each state kind so far) and ``count`` (kind -> how many).
+    """
+
+    def __init__(self):
+        self.session = None
+        self.last: dict[str, dict] = {}
+        self.count: dict[str, int] = {}
+
+    def change(self, event: dict, powered: bool) -> dict:
+        kind = event["kind"]
+        if kind == "start":
+            self.session, self.last, self.count = event, {}, {}
+        self.last[kind] = event
+        self.count[kind] = self.count.get(kind, 0) + 1
+        return {**event, "power": "on" if powered else "off", "session": self.session,
+                "last": dict(self.last), "count": dict(self.count)}
+
+
 class _Stop(Exception):
     pass
 
@@ -128,7 +153,7 @@ class SimNode:
         from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
-        from geometry_msgs.msg import PointStamped, WrenchStamped
+        from geometry_msgs.msg import PointStamped, TransformStamped, WrenchStamped
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.clock import Clock as RosClock, ClockType
@@ -158,6 +183,7 @@ class SimNode:
         self.L, self.S, self.LS, self.COLUMN = L, S, LS, COLUMN
         self.Float64MultiArray, self.Clock, self.String = Float64MultiArray, Clock, String
         self.JointState, self.WrenchStamped, self.PointStamped = JointState, WrenchStamped, PointStamped
+        self.TransformStamped = TransformStamped
 
         self.rate = float(v["sample_rate_hz"])
         self.ts = 1.0 / self.rate
@@ -193,7 +219,10 @@ class SimNode:
         self.contact_pubs = [node.create_publisher(WrenchStamped, t, LS.TRUTH_QOS) for t in LS.CONTACT_TOPICS]
         self.journal_pubs = [node.create_publisher(PointStamped, t, LS.TRUTH_QOS) for t in LS.JOURNAL_TOPICS]
         self.event_pub = node.create_publisher(String, LS.EVENTS_TOPIC, LS.EVENTS_QOS)
+        self.state_pub = node.create_publisher(String, LS.PLANT_STATE_TOPIC, LS.PLANT_STATE_QOS)
+        self.plant_state = PlantState()
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self._publish_static_frames()
         self.sensor_pub = self.inbox = None
         self.controller = None
         if self.embedded:
@@ -261,9 +290,39 @@ class SimNode:
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     def event(self, kind: str, t: float, cb=None, detail: str = "") -> None:
+        e = {"t": t, "kind": kind, "cb": cb, "detail": detail}
         msg = self.String()
-        msg.data = json.dumps({"t": t, "kind": kind, "cb": cb, "detail": detail})
+        msg.data = json.dumps(e)
         self.event_pub.publish(msg)
+        if kind in self.LS.PLANT_STATE_KINDS:
+            state = self.String()
+            state.data = json.dumps(self.plant_state.change(e, self.powered))
+            self.state_pub.publish(state)
+
+    def _publish_static_frames(self):
+        """The frames the headers name (amb_plant.frames), latched: geometry_msgs/TransformStamped
+        on ``frames``, and tf2_msgs/TFMessage on /tf_static where tf2_msgs is installed."""
+        LS = self.LS
+        frames = []
+        for parent, child, (x, y, z) in static_frames(self.params):
+            tf = self.TransformStamped()
+            tf.header.stamp = self._stamp(0.0)
+            tf.header.frame_id = parent
+            tf.child_frame_id = child
+            tf.transform.translation.x, tf.transform.translation.y, tf.transform.translation.z = x, y, z
+            tf.transform.rotation.w = 1.0
+            frames.append(tf)
+        self.frames_pub = self.node.create_publisher(self.TransformStamped, LS.FRAMES_TOPIC,
+                                                     LS.static_frames_qos(len(frames)))
+        for tf in frames:
+            self.frames_pub.publish(tf)
+        self.tf_static_pub = None
+        if importlib.util.find_spec("tf2_msgs") is not None:
+            # optional: a ROS install has tf2_msgs (the PyPI wheels do not), then the standard
+            # /tf_static too
+            from tf2_msgs.msg import TFMessage
+            self.tf_static_pub = self.node.create_publisher(TFMessage, LS.TF_STATIC_TOPIC, LS.static_frames_qos(1))
+            self.tf_static_pub.publish(TFMessage(transforms=frames))
 
     def _plant_events(self):
         events = self.plant.events
@@ -413,7 +472,7 @@ class SimNode:
         stamp = self._stamp(row[C["t"]])
         js = self.JointState()
         js.header.stamp = stamp
-        js.header.frame_id = "amb_rotor"
+        js.header.frame_id = ROTOR_FRAME
         js.name = list(self.LS.JOINT_NAMES)
         js.position = [row[C["rotor_angle"]]] + [row[C[f"{cb}_{r}_race_angle"]] for cb in ("left", "right")
                                                  for r in ("inner", "intermediate")]
@@ -423,14 +482,14 @@ class SimNode:
         for j, cb in enumerate(("left", "right")):
             w = self.WrenchStamped()
             w.header.stamp = stamp
-            w.header.frame_id = f"cb_{cb}"
+            w.header.frame_id = CB_FRAMES[j]
             w.wrench.force.x = row[C[f"{cb}_contact_force_x"]]
             w.wrench.force.y = row[C[f"{cb}_contact_force_y"]]
             w.wrench.torque.z = -self.rotor_radius * row[C[f"{cb}_friction_force"]]
             self.contact_pubs[j].publish(w)
             pt = self.PointStamped()
             pt.header.stamp = stamp
-            pt.header.frame_id = f"cb_{cb}"
+            pt.header.frame_id = CB_FRAMES[j]
             pt.point.x = row[C[f"{cb}_journal_x"]]
             pt.point.y = row[C[f"{cb}_journal_y"]]
             self.journal_pubs[j].publish(pt)
