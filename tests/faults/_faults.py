@@ -228,3 +228,37 @@ def children_named(pid, module) -> list:
 
 def graph_nodes(observer, namespace="/amb") -> list[str]:
     return sorted(n for n, ns in observer.node.get_node_names_and_namespaces() if ns == namespace)
+
+
+def _bag_rows(msgs, topic) -> list:
+    import numpy as np
+    out = []
+    for _, raw in msgs.get(topic, []):
+        m = deserialize(raw, "std_msgs/msg/Float64MultiArray")
+        out.append(np.asarray(m.data).reshape(int(m.layout.dim[0].size), int(m.layout.dim[1].size)))
+    return out
+
+
+def window_coverage(msgs, t_cut, pre, post, rate) -> list[str]:
+    """What a bag misses of its recording window [t_cut - pre, t_cut + post] (s, sim time): [] if it
+    holds every control sample k of it (k Ts in the window, Ts = 1/rate) once in its truth rows
+    (/amb/truth/signals, k = t / Ts) and in its loop rows (/amb/truth/loop, column k)."""
+    import math
+    import numpy as np
+    first = math.ceil(round((t_cut - pre) * rate, 6))
+    last = math.floor(round((t_cut + post) * rate, 6))
+    want = np.arange(first, last + 1)
+    problems = []
+    for topic, k_of in (("/amb/truth/signals", lambda r: np.rint(r[:, 0] * rate)),
+                        ("/amb/truth/loop", lambda r: r[:, 1])):
+        parts = _bag_rows(msgs, topic)
+        if not parts:
+            problems.append(f"{topic}: no rows")
+            continue
+        k = k_of(np.concatenate(parts)).astype(np.int64)
+        inside = np.sort(k[(k >= first) & (k <= last)])
+        if not np.array_equal(inside, want):
+            missing = np.setdiff1d(want, inside)
+            problems.append(f"{topic}: {inside.size} rows in the window's {want.size} samples k {first}..{last} "
+                            f"({missing.size} missing, first {missing[:3].tolist()}; rows span k {k.min()}..{k.max()})")
+    return problems

@@ -17,10 +17,11 @@ import numpy as np
 
 from amb_plant.truth import TRUTH_COLUMNS
 from _faults import (CONTROLLER_STATUS, STARTUP_S, RecordingWatch, amb_bench, children_named,
-                     deserialize, kill9, metadata_counts, read_bag_raw, start, statuses)
+                     deserialize, kill9, metadata_counts, read_bag_raw, start, statuses, window_coverage)
 
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
 DAQ = {"daq_node.pre_trigger_s": 0.005, "daq_node.post_trigger_s": 0.02}
+RATE = 1e5                          # Hz, the bench's control sample rate (config/bench.yaml via paper.yaml)
 
 
 def _events(observer, since=0):
@@ -50,14 +51,31 @@ def _peak_normal_force(msgs):
     return peak
 
 
+def _first_daq_frame(observer) -> list:
+    """[t of daq_node's first /daq/displacement frame (s, sim)] once it arrives (rows t,x1,y1,x2,y2)."""
+    from std_msgs.msg import Float64MultiArray
+    first: list = []
+    observer.node.create_subscription(Float64MultiArray, "/daq/displacement", lambda m: first or first.append(
+        float(m.data[0])), 100)
+    return first
+
+
 def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controller_takes_over(
         tmp_path, domain, observer, benches):
     rec = RecordingWatch(observer)
     b = start(domain, {"sim_node.controller_timeout_s": 1.0, "daq_node.bag_dir": str(tmp_path), **DAQ},
               nodes=("sim_node", "controller_node", "daq_node"))
     benches.append(b)
+    daq_t = _first_daq_frame(observer)
     ok, message = observer.trigger("restore")
     assert ok, message
+    # the DAQ's pre-trigger ring spans the window before the cut: its first frame is older than
+    # pre_trigger_s (a DAQ that only joins at the cut has no window to record - the case here is
+    # the late *event*, not a late recorder; on this 2-core machine daq_node's first data came
+    # ~30 ms of sim time after the loop started)
+    pre = DAQ["daq_node.pre_trigger_s"]
+    observer.wait_for(lambda: daq_t and observer.sim_time() >= daq_t[0] + pre + 0.002, STARTUP_S,
+                      "daq_node's data to span the pre-trigger window")
     assert kill9(b, "controller_node") == -signal.SIGKILL
     observer.wait_for(lambda: "contact" in observer.kinds(), STARTUP_S, "the rotor to drop after the kill")
     kinds = observer.kinds()
@@ -69,6 +87,11 @@ def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controll
     msgs, meta = _check_bag(bag, ("controller_timeout", "power_cut", "contact"))
     assert meta["custom_data"]["trigger"] == "power_cut"
     assert _peak_normal_force(msgs) > 10.0, "the recorded drop has real impacts (N)"
+    # the late trigger still gets its full window (docs/FAULTS.md): every sample of
+    # [t_cut - pre, t_cut + post] in the truth and loop rows, as the soak checks for fail-triggered bags
+    t_cut = [e for e in _events(observer) if e["kind"] == "power_cut"][0]["t"]
+    problems = window_coverage(msgs, t_cut, DAQ["daq_node.pre_trigger_s"], DAQ["daq_node.post_trigger_s"], RATE)
+    assert not problems, "\n".join(problems)
     assert b.procs["sim_node"].poll() is None and b.procs["daq_node"].poll() is None
 
     # a controller started again by hand takes the loop back: power on, levitated
