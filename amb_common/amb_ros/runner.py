@@ -79,6 +79,9 @@ def run_node(node_name: str, factory, argv=None) -> int:
         inbox = getattr(app, "inbox", None)
         if inbox is not None:
             inbox.close()
+        close = getattr(app, "close", None)
+        if close is not None:          # the app's own threads on the node (controller services)
+            close()
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

@@ -8,7 +8,6 @@ embedded placement: same parameters, same services, same answers.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 
 from std_srvs.srv import Trigger
@@ -18,6 +17,7 @@ from amb_ros.lockstep import FAIL_SERVICE, RESTORE_SERVICE
 from amb_ros.rosparams import Spec, StartupError, declare, install_set_callback
 
 from .controller_core import ControllerCore, LevitationCriteria
+from .trigger_server import TriggerServer, Wait
 
 #: ROS parameter -> PidGains field
 GAIN_FIELDS = {
@@ -82,7 +82,7 @@ def _limit_check(values: dict, current: dict) -> str | None:
 class ControllerServices:
     """Declares the controller parameters on ``node``, builds the core, serves fail/restore."""
 
-    def __init__(self, node, params, sample_rate: float | None = None, callback_group=None):
+    def __init__(self, node, params, sample_rate: float | None = None):
         self.node = node
         specs = controller_specs(params, with_rate=sample_rate is None)
         self.values = declare(node, specs)
@@ -101,9 +101,9 @@ class ControllerServices:
                                    preload=self.values["integral_preload"], gains=gains)
         self.core.auto_fail_at = self.values["auto_fail_at_s"] or None
         install_set_callback(node, specs, self._apply, lambda proposed: _limit_check(proposed, self.values))
-        self.fail_srv = node.create_service(Trigger, FAIL_SERVICE, self._on_fail, callback_group=callback_group)
-        self.restore_srv = node.create_service(Trigger, RESTORE_SERVICE, self._on_restore,
-                                               callback_group=callback_group)
+        # fail and restore wait seconds for the cut / levitation: served by a thread of their own
+        # (TriggerServer), so pending calls never hold the executor that runs parameters and diagnostics
+        self.server = TriggerServer(node, {FAIL_SERVICE: self._on_fail, RESTORE_SERVICE: self._on_restore})
 
     # ---- parameters -------------------------------------------------------------------
     def _apply(self, changes: dict) -> None:
@@ -122,18 +122,18 @@ class ControllerServices:
                 core.relay.immediate = bool(changes["immediate_cut"])
         self.node.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
 
-    # ---- services -----------------------------------------------------------------------
-    def _wait(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self.core.lock:
-                if predicate():
-                    return True
-            time.sleep(0.002)
-        with self.core.lock:
-            return predicate()
+    # ---- services (answered by TriggerServer's thread, never in the executor) ---------------
+    def close(self) -> None:
+        """Stop serving fail/restore (before the node is destroyed)."""
+        self.server.close()
 
-    def _on_fail(self, request, response):
+    def _locked(self, predicate):
+        def check():
+            with self.core.lock:
+                return predicate()
+        return check
+
+    def _on_fail(self, request):
         core = self.core
         immediate = bool(self.values["immediate_cut"])
         with core.lock:
@@ -142,57 +142,58 @@ class ControllerServices:
             t_req = core.last_t
         how = "immediately (next sample)" if immediate else "at the next pass of the lowest orbit point"
         if answer == "already":
-            response.success = False
             if state == "cut":
-                response.message = (f"already failed: power cut at t={core.relay.cut_time:.6f} s "
-                                    f"(sample {core.cut_k}); call restore to re-levitate")
-            else:
-                response.message = "already failed: the cut is armed and waits for the lowest orbit point"
-            return response
+                return Trigger.Response(success=False, message=(
+                    f"already failed: power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}); "
+                    f"call restore to re-levitate"))
+            return Trigger.Response(success=False,
+                                    message="already failed: the cut is armed and waits for the lowest orbit point")
         self.node.get_logger().info(f"fail requested at t={t_req:.6f} s: cutting the power {how}")
-        if self._wait(lambda: core.state == "cut", float(self.values["fail_timeout_s"])):
-            response.success = True
-            where = "immediate cut" if immediate else "lowest orbit point"
-            response.message = (f"power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}, {where}; "
-                                f"requested at t={t_req:.6f} s)")
-            self.node.get_logger().info(response.message)
-        else:
-            response.success = False
-            response.message = (f"cut armed {how}, but it did not happen within {self.values['fail_timeout_s']:g} s "
-                                f"(wall clock): no sensor samples arriving? It stays armed")
-        return response
+        timeout = float(self.values["fail_timeout_s"])
 
-    def _on_restore(self, request, response):
+        def finish(cut: bool) -> Trigger.Response:
+            if not cut:
+                return Trigger.Response(success=False, message=(
+                    f"cut armed {how}, but it did not happen within {timeout:g} s (wall clock): no sensor "
+                    f"samples arriving? It stays armed"))
+            where = "immediate cut" if immediate else "lowest orbit point"
+            with core.lock:
+                message = (f"power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}, {where}; "
+                           f"requested at t={t_req:.6f} s)")
+            self.node.get_logger().info(message)
+            return Trigger.Response(success=True, message=message)
+        return Wait(self._locked(lambda: core.state == "cut"), timeout, finish)
+
+    def _on_restore(self, request):
         core = self.core
         with core.lock:
             state = core.state
-            levitated = core.monitor.levitated
-            if state == "energised" and levitated:
-                response.success = True
-                response.message = (f"already levitated (power on; levitated since t={core.monitor.since:.6f} s, "
-                                    f"orbit radius {core.monitor.last_radius * 1e6:.1f} um)")
-                return response
+            if state == "energised" and core.monitor.levitated:
+                return Trigger.Response(success=True, message=(
+                    f"already levitated (power on; levitated since t={core.monitor.since:.6f} s, "
+                    f"orbit radius {core.monitor.last_radius * 1e6:.1f} um)"))
             if state != "energised":
                 core.restore()
             t0 = core.restored_at if state != "energised" else core.last_t
         if state != "energised":
             self.node.get_logger().info(f"restore: power on at t={t0:.6f} s, waiting for levitation")
         timeout = float(self.values["restore_timeout_s"])
-        ok = self._wait(lambda: core.state == "energised" and core.monitor.levitated, timeout)
-        with core.lock:
-            crit = core.monitor.criteria
-            radius = core.monitor.last_radius
-            since = core.monitor.since
-        if ok:
-            response.success = True
-            how = f"power restored at t={t0:.6f} s" if state != "energised" else "power was on, orbit settling"
-            response.message = (f"levitated at t={since:.6f} s ({how}; orbit radius "
-                                f"{radius * 1e6:.1f} um <= {crit.fraction:g} x clearance "
-                                f"{crit.clearance * 1e6:.0f} um, settled)")
-        else:
-            r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
-            response.success = False
-            response.message = (f"power restored at t={t0:.6f} s, but the rotor was not levitated within "
-                                f"{timeout:g} s (wall clock); orbit radius {r}")
-        self.node.get_logger().info("restore: " + response.message)
-        return response
+
+        def finish(ok: bool) -> Trigger.Response:
+            with core.lock:
+                crit = core.monitor.criteria
+                radius = core.monitor.last_radius
+                since = core.monitor.since
+            if ok:
+                how = f"power restored at t={t0:.6f} s" if state != "energised" else "power was on, orbit settling"
+                response = Trigger.Response(success=True, message=(
+                    f"levitated at t={since:.6f} s ({how}; orbit radius {radius * 1e6:.1f} um <= "
+                    f"{crit.fraction:g} x clearance {crit.clearance * 1e6:.0f} um, settled)"))
+            else:
+                r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
+                response = Trigger.Response(success=False, message=(
+                    f"power restored at t={t0:.6f} s, but the rotor was not levitated within {timeout:g} s "
+                    f"(wall clock); orbit radius {r}"))
+            self.node.get_logger().info("restore: " + response.message)
+            return response
+        return Wait(self._locked(lambda: core.state == "energised" and core.monitor.levitated), timeout, finish)

@@ -14,7 +14,8 @@ saturation and the power relay, and answers on ``control_current``
 * After a cut the controller keeps answering, with zeta = 0, until ``restore``.
 
 The hot loop runs in the main thread on its own wait set (never in an executor callback);
-services, parameters and diagnostics run in the executor thread.
+parameters and diagnostics run in the executor thread, fail/restore in a thread of their own
+(trigger_server.TriggerServer: their answers wait for the cut or for levitation).
 """
 from __future__ import annotations
 
@@ -32,7 +33,6 @@ from .controller_ros import ControllerServices
 class ControllerNode:
     def __init__(self, node):
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.clock import Clock, ClockType
         from rclpy.qos import QoSProfile
         from std_msgs.msg import Float64MultiArray
@@ -44,7 +44,7 @@ class ControllerNode:
         self.LS = LS
         values = declare(node, physics_specs())
         self.params = load_physics(values)
-        self.services = ControllerServices(node, self.params, callback_group=ReentrantCallbackGroup())
+        self.services = ControllerServices(node, self.params)
         self.core = self.services.core
         self.rate = float(self.services.values["sample_rate_hz"])
         self.Float64MultiArray = Float64MultiArray
@@ -96,6 +96,10 @@ class ControllerNode:
         ns = 0 if math.isnan(t) else int(round(t * 1e9))
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         self.diag_pub.publish(D.array(stamp, [D.status("amb/controller_node: loop", level, message, values)]))
+
+    def close(self) -> None:
+        """Before the node goes (amb_ros.runner): stop serving fail/restore."""
+        self.services.close()
 
     def run(self) -> int:
         LS = self.LS

@@ -29,7 +29,6 @@ import time
 
 import numpy as np
 
-from amb_plant.frames import CB_FRAMES, ROTOR_FRAME, static_frames
 from amb_ros.runner import EXIT_OK, run_node
 
 ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
@@ -155,11 +154,11 @@ class SimNode:
         from sensor_msgs.msg import JointState
         from geometry_msgs.msg import PointStamped, TransformStamped, WrenchStamped
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.clock import Clock as RosClock, ClockType
         from rclpy.qos import QoSProfile
 
         from amb_plant import Plant
+        from amb_plant.frames import CB_FRAMES, ROTOR_FRAME, static_frames
         from amb_plant.model import layout as L
         from amb_plant.sensors import EddyCurrentProbes
         from amb_plant.truth import TRUTH_COLUMNS, COLUMN
@@ -184,6 +183,7 @@ class SimNode:
         self.Float64MultiArray, self.Clock, self.String = Float64MultiArray, Clock, String
         self.JointState, self.WrenchStamped, self.PointStamped = JointState, WrenchStamped, PointStamped
         self.TransformStamped = TransformStamped
+        self.static_frames, self.rotor_frame, self.cb_frames = static_frames, ROTOR_FRAME, CB_FRAMES
 
         self.rate = float(v["sample_rate_hz"])
         self.ts = 1.0 / self.rate
@@ -227,8 +227,7 @@ class SimNode:
         self.controller = None
         if self.embedded:
             from controller_node.controller_ros import ControllerServices
-            self.controller = ControllerServices(node, params, sample_rate=self.rate,
-                                                 callback_group=ReentrantCallbackGroup())
+            self.controller = ControllerServices(node, params, sample_rate=self.rate)
         else:
             self.sensor_pub = node.create_publisher(Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
             self._sensor_msg = Float64MultiArray()
@@ -304,7 +303,7 @@ class SimNode:
         on ``frames``, and tf2_msgs/TFMessage on /tf_static where tf2_msgs is installed."""
         LS = self.LS
         frames = []
-        for parent, child, (x, y, z) in static_frames(self.params):
+        for parent, child, (x, y, z) in self.static_frames(self.params):
             tf = self.TransformStamped()
             tf.header.stamp = self._stamp(0.0)
             tf.header.frame_id = parent
@@ -472,7 +471,7 @@ class SimNode:
         stamp = self._stamp(row[C["t"]])
         js = self.JointState()
         js.header.stamp = stamp
-        js.header.frame_id = ROTOR_FRAME
+        js.header.frame_id = self.rotor_frame
         js.name = list(self.LS.JOINT_NAMES)
         js.position = [row[C["rotor_angle"]]] + [row[C[f"{cb}_{r}_race_angle"]] for cb in ("left", "right")
                                                  for r in ("inner", "intermediate")]
@@ -482,14 +481,14 @@ class SimNode:
         for j, cb in enumerate(("left", "right")):
             w = self.WrenchStamped()
             w.header.stamp = stamp
-            w.header.frame_id = CB_FRAMES[j]
+            w.header.frame_id = self.cb_frames[j]
             w.wrench.force.x = row[C[f"{cb}_contact_force_x"]]
             w.wrench.force.y = row[C[f"{cb}_contact_force_y"]]
             w.wrench.torque.z = -self.rotor_radius * row[C[f"{cb}_friction_force"]]
             self.contact_pubs[j].publish(w)
             pt = self.PointStamped()
             pt.header.stamp = stamp
-            pt.header.frame_id = CB_FRAMES[j]
+            pt.header.frame_id = self.cb_frames[j]
             pt.point.x = row[C[f"{cb}_journal_x"]]
             pt.point.y = row[C[f"{cb}_journal_y"]]
             self.journal_pubs[j].publish(pt)
@@ -594,6 +593,11 @@ class SimNode:
                 return volts, got
         raise TimeoutError(f"no controller answered on control_current within startup_timeout_s = "
                            f"{timeout:g} s")
+
+    def close(self) -> None:
+        """Before the node goes (amb_ros.runner): stop serving fail/restore (embedded placement)."""
+        if self.controller is not None:
+            self.controller.close()
 
     def warm_up(self):
         """Compile the model (numba, cached on disk) before the loop starts."""

@@ -177,6 +177,7 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_exits_badly_on_sigint(domai
 def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, observer):
     p, lines, reader = _up_until(domain, lambda ls: any("controller answered" in ln for ln in ls),
                                  args=("--stop-grace", "8"))
+    ctrl = None
     try:
         ok, message = observer.trigger("restore")
         assert ok, message
@@ -196,6 +197,8 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, ob
     finally:
         if p.poll() is None:
             p.kill()
+        if ctrl is not None and ctrl.is_running():
+            ctrl.kill()                # a stopped process never acts on the SIGTERM amb-bench's death sends
 
 
 def _paper_yaml():

@@ -64,12 +64,17 @@ def _statuses(observer, name):
 def test_a_second_amb_bench_up_is_refused_naming_the_domain_and_the_first_bench_goes_on(params, domain,
                                                                                         observer):
     first = _Cli(domain, "up", "--no-daq")
+    started = [first]
     try:
         ok, message = observer.trigger("restore")              # answers once levitated
         assert ok, message
 
         second = _Cli(domain, "up", "--no-daq")
-        rc, lines = second.wait(60)
+        started.append(second)
+        try:
+            rc, lines = second.wait(60)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the second amb-bench up is still running: {second.lines}") from None
         out = [ln for ln in lines if ln.strip()]
         assert rc == 2, lines
         assert len(out) == 1, f"one clear line: {lines}"
@@ -88,11 +93,14 @@ def test_a_second_amb_bench_up_is_refused_naming_the_domain_and_the_first_bench_
         assert observer.node.count_publishers("/amb/sensor_voltage") == 1
         assert observer.node.count_publishers("/amb/control_current") == 1
         fail = _Cli(domain, "fail")
+        started.append(fail)
         rc, lines = fail.wait(STARTUP_S)
         assert rc == 0 and "success: true" in lines and any(ln.startswith("message: power cut at t=")
                                                              for ln in lines), lines
     finally:
-        first.close()
+        # never leave a bench behind on the domain (it outlives the domain's lock)
+        for cli in reversed(started):
+            cli.close()
     rc, lines = first.wait(5)
     assert rc == 0, lines
 
