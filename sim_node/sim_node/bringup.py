@@ -316,9 +316,7 @@ class Bench:
                 out[name] = f"killed by {how}{why}{late}"
             elif code > 0:
                 out[name] = f"exit code {code}{late} (last line: {self.procs[name].last_error()})"
-            elif late:
-                # exit 0 after SIGTERM: it stopped cleanly, late; not a failure
-                continue
+            # exit 0, after SIGTERM too: it stopped cleanly (late), not a failure
         return out
 
     def __enter__(self):
@@ -433,6 +431,8 @@ def bench_on_graph(nodes=tuple(NODES), namespace="/amb", wait=GRAPH_WAIT_S) -> l
     controller on the same domain joins the first bench's loop (both controllers see both sample
     streams), so ``amb-bench up`` refuses to start then.
     """
+    # rclpy only here (as in Client): the launch file and the network helpers import this module
+    # on machines and in processes that never start a participant
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -480,6 +480,8 @@ def refuse_if_bench_running(prog: str, nodes) -> None:
 
 # ---- up ------------------------------------------------------------------------------------------
 def cmd_up(args) -> int:
+    if not args.stop_grace >= 0.0:
+        raise SystemExit(f"amb-bench: --stop-grace {args.stop_grace!r} is out of range: accepted [0, inf) s")
     sets = _parse_sets(args.set)
     if args.catcher:
         sets["sim_node.catcher"] = args.catcher
