@@ -14,7 +14,8 @@ saturation and the power relay, and answers on ``control_current``
 * After a cut the controller keeps answering, with zeta = 0, until ``restore``.
 
 The hot loop runs in the main thread on its own wait set (never in an executor callback);
-services, parameters and diagnostics run in the executor thread.
+parameters and diagnostics run in the executor thread, fail/restore in a thread of their own
+(trigger_server.TriggerServer: their answers wait for the cut or for levitation).
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ import math
 import sys
 import time
 
+from amb_ros.diagnostics import publisher_clash
 from amb_ros.rosparams import declare, load_physics, physics_specs
 from amb_ros.runner import run_node
 
@@ -31,7 +33,6 @@ from .controller_ros import ControllerServices
 class ControllerNode:
     def __init__(self, node):
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.clock import Clock, ClockType
         from rclpy.qos import QoSProfile
         from std_msgs.msg import Float64MultiArray
@@ -43,7 +44,7 @@ class ControllerNode:
         self.LS = LS
         values = declare(node, physics_specs())
         self.params = load_physics(values)
-        self.services = ControllerServices(node, self.params, callback_group=ReentrantCallbackGroup())
+        self.services = ControllerServices(node, self.params)
         self.core = self.services.core
         self.rate = float(self.services.values["sample_rate_hz"])
         self.Float64MultiArray = Float64MultiArray
@@ -73,7 +74,10 @@ class ControllerNode:
         with core.lock:
             state, lev, radius, t = core.state, core.monitor.levitated, core.monitor.last_radius, core.last_t
         silent = None if st["last_sample_wall"] is None else now - st["last_sample_wall"]
-        if st["rate_mismatch"]:
+        counts, clash = publisher_clash(self.node, (self.inbox.sub.topic_name, self.pub.topic_name))
+        if clash:
+            level, message = D.ERROR, clash
+        elif st["rate_mismatch"]:
             level, message = D.WARN, st["rate_mismatch"]
         elif st["refused"]:
             level, message = D.WARN, f"{st['refused']} sensor samples refused: {st['last_refusal']}"
@@ -87,10 +91,15 @@ class ControllerNode:
                       sim_time_s=t, samples=st["samples"], samples_per_wall_s=st["rate"],
                       duplicate_samples=st["duplicates"], refused_samples=st["refused"],
                       last_refusal=st["last_refusal"], sessions=st["sessions"],
-                      seconds_since_last_sample="n/a" if silent is None else silent)
+                      seconds_since_last_sample="n/a" if silent is None else silent,
+                      **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
         ns = 0 if math.isnan(t) else int(round(t * 1e9))
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         self.diag_pub.publish(D.array(stamp, [D.status("amb/controller_node: loop", level, message, values)]))
+
+    def close(self) -> None:
+        """Before the node goes (amb_ros.runner): stop serving fail/restore."""
+        self.services.close()
 
     def run(self) -> int:
         LS = self.LS

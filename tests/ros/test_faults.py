@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -77,8 +78,8 @@ def test_a_silent_controller_is_amplifier_power_loss(params, observer, start_ben
     assert ended is None, f"sim_node keeps running after the timeout: {ended}"
 
 
-def _amb_bench(domain, *args, **kw):
-    env = {**os.environ, **domain.env()}
+def _amb_bench(domain, *args, env=None, **kw):
+    env = {**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1", **(env or {})}
     return subprocess.Popen([sys.executable, "-m", "sim_node.bringup", *args], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, **kw)
 
@@ -112,3 +113,135 @@ def test_amb_bench_up_fail_and_ctrl_c(domain, observer):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+# a controller_node that misbehaves on the way down (found first on PYTHONPATH, ahead of the real one)
+_STAND_IN = '''"""Stand-in controller_node for the Ctrl-C tests: STAND_IN=exit5 exits 5 on SIGINT (a node whose
+shutdown fails), STAND_IN=hang ignores SIGINT and SIGTERM (a node that has to be killed)."""
+import os
+import signal
+import time
+
+mode = os.environ["STAND_IN"]
+if mode == "exit5":
+    signal.signal(signal.SIGINT, lambda *_: (print("stand-in: SIGINT, exiting 5", flush=True), os._exit(5)))
+else:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+print("stand-in controller up", flush=True)
+while True:
+    time.sleep(0.1)
+'''
+
+
+def _up_until(domain, ready, env=None, args=()):
+    """amb-bench up --no-daq (the user's command); (process, its lines so far, reader) once ``ready(lines)``."""
+    p = _amb_bench(domain, "up", "--no-daq", *args, start_new_session=True, env=env)
+    lines: list[str] = []
+
+    def read():
+        for line in p.stdout:
+            lines.append(line.rstrip("\n"))
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    deadline = time.monotonic() + STARTUP_S
+    while not ready(lines):
+        assert p.poll() is None, lines
+        assert time.monotonic() < deadline, f"amb-bench up not ready: {lines}"
+        time.sleep(0.1)
+    return p, lines, reader
+
+
+def test_ctrl_c_exits_non_zero_and_names_a_node_that_exits_badly_on_sigint(domain, tmp_path):
+    pkg = tmp_path / "controller_node"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "node.py").write_text(_STAND_IN)
+    env = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}", "STAND_IN": "exit5"}
+    p, lines, reader = _up_until(domain, lambda ls: any("stand-in controller up" in ln for ln in ls) and
+                                 any("waiting for a controller" in ln for ln in ls), env=env)
+    try:
+        p.send_signal(signal.SIGINT)
+        p.wait(60)
+        reader.join(5)
+        out = "\n".join(lines)
+        assert p.returncode == 1, out
+        assert "stopped: sim_node exit 0, controller_node exit 5" in out, out
+        assert "controller_node did not stop cleanly: exit code 5 (last line: stand-in: SIGINT, exiting 5)" in out, out
+        assert "sim_node did not stop cleanly" not in out, out
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, observer):
+    p, lines, reader = _up_until(domain, lambda ls: any("controller answered" in ln for ln in ls),
+                                 args=("--stop-grace", "8"))
+    ctrl = None
+    try:
+        ok, message = observer.trigger("restore")
+        assert ok, message
+        import psutil
+        (ctrl,) = [c for c in psutil.Process(p.pid).children() if "controller_node.node" in " ".join(c.cmdline())]
+        # SIGSTOP: it can no longer handle SIGINT or SIGTERM, only be killed. (sim_node, whose reliable
+        # reader is frozen, takes ~3 s to stop: the grace of 8 s leaves it room)
+        ctrl.suspend()
+        p.send_signal(signal.SIGINT)
+        p.wait(60)
+        reader.join(5)
+        out = "\n".join(lines)
+        assert p.returncode == 1, out
+        assert "stopped: sim_node exit 0, controller_node exit -9" in out, out
+        assert ("controller_node did not stop cleanly: killed by SIGKILL; it did not stop within 8 s of SIGINT "
+                "and was sent SIGKILL") in out, out
+    finally:
+        if p.poll() is None:
+            p.kill()
+        if ctrl is not None and ctrl.is_running():
+            ctrl.kill()                # a stopped process never acts on the SIGTERM amb-bench's death sends
+
+
+def _paper_yaml():
+    import yaml
+    from amb_params import DEFAULT_PARAMETERS_FILE
+    return yaml.safe_load(DEFAULT_PARAMETERS_FILE.read_text())
+
+
+def test_the_command_current_limit_is_i0_a_command_at_it_is_held_the_next_float_refused(observer, start_bench):
+    """The plant's default limit is I0 (paper.yaml, read here as text: bias_current_A x
+    command_current_limit_per_bias), where eq. 2's linear force law ends (it was 10 A = 10 I0).
+    A command of exactly I0 is held; the next float above it is refused, the I0 command held for
+    that sample, and /diagnostics names the value and the accepted range."""
+    from std_msgs.msg import Float64MultiArray
+    amb = _paper_yaml()["amb"]
+    i0 = amb["bias_current_A"] * amb["command_current_limit_per_bias"]
+    assert i0 == 1.0
+    over = float(np.nextafter(i0, 2.0 * i0))
+    at = {300: lambda k: [k, k / RATE, i0, -i0, i0, -i0, 1, 1, 1, 1],
+          301: lambda k: [k, k / RATE, over, 0.0, 0.0, 0.0, 1, 1, 1, 1]}
+    loop = []
+    observer.node.create_subscription(Float64MultiArray, "/amb/truth/loop", lambda m: loop.append(
+        np.asarray(m.data).reshape(m.layout.dim[0].size, m.layout.dim[1].size)), 200)
+    MiniController(observer.node, 1.0 / RATE, misbehave=lambda k: at[k](k) if k in at else None)
+    b = start_bench({"sim_node.sample_rate_hz": RATE, "sim_node.startup_subscribers": 1}, nodes=("sim_node",))
+    # while it runs (the 1 Hz status; the last one of a node that exits may not get out)
+    observer.wait_for(lambda: any(v.get("refused_commands") == "1" for _, _, v in _sim_status(observer)), STARTUP_S,
+                      "diagnostics reporting the refused command")
+    assert b.check() is None, "the plant keeps running"
+    _level, _message, values = [s for s in _sim_status(observer) if s[2].get("refused_commands") == "1"][-1]
+    assert values["last_refusal"] == f"control_current i_x1 = {over!r} A is out of range: accepted [-1, 1] A"
+    observer.wait_for(lambda: sum(len(r) for r in list(loop)) >= 400, 10, "the loop batches")
+    rows = np.concatenate(list(loop))
+    by_k = {int(r[1]): r for r in rows}
+    np.testing.assert_array_equal(by_k[300][6:10], [i0, -i0, i0, -i0])       # at the limit: held
+    np.testing.assert_array_equal(by_k[301][6:10], [i0, -i0, i0, -i0])       # above: refused, last good held
+    assert abs(by_k[302][6]) < i0, "the next good command is held again"
+
+
+def test_the_command_current_limit_follows_the_bias_current():
+    """With I0 overridden (1.2 A) the plant's default limit is 1.2 A: one source, paper.yaml."""
+    from amb_params import load_parameters
+    from sim_node.sim import sim_specs
+    for bias in (1.0, 1.2):
+        spec = {s.name: s for s in sim_specs(load_parameters(overrides={"amb.bias_current_A": bias}))}
+        assert spec["command_current_limit_A"].default == bias * _paper_yaml()["amb"]["command_current_limit_per_bias"]
