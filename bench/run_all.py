@@ -4,7 +4,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).parent
-SCRIPTS = ["bench_physics.py", "bench_lockstep.py", "bench_recorder.py", "bench_foxglove.py"]
+SCRIPTS = ["bench_physics.py", "bench_lockstep.py", "bench_recorder.py", "bench_relay.py",
+           "bench_foxglove.py"]
 
 failed = []
 for name in SCRIPTS:

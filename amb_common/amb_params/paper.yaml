@@ -30,6 +30,13 @@ amb:
   # ASSUMPTION: Table 1 lost the bias current. 1.0 A gives k_x = 2.66e5 N/m, k_i = 66.6 N/A and
   # a bias flux density mu0*N*I0/(2*x0) = 0.33 T, typical of a small radial AMB.
   bias_current_A: 1.0
+  # ASSUMPTION: the largest |control current| the plant accepts from a controller, as a multiple of
+  # I0. The linearised force law (eq. 2, F = k_x x + k_i i_c) holds only while both coils of the
+  # differential pair carry current, |i_c| <= I0 (controller.current_limit_A saturates the
+  # amplifier there too). sim_node refuses a command beyond it and holds the last good one (ROS
+  # parameter command_current_limit_A, default this x bias_current_A); the plant's model is never
+  # driven outside the law it implements.
+  command_current_limit_per_bias: 1.0
 
 controller:
   # Eq. 1: v_s = (0.5*x0 + x)*G_s, v_c = 2.5 V - v_s, i_c = G_a*G_c(s)*v_c.
@@ -48,11 +55,25 @@ controller:
   # ASSUMPTION: differential coils with bias I0 cannot drive a control current above I0 in
   # magnitude (one coil current would become negative): the amplifier saturates at |i_c| = I0.
   current_limit_A: 1.0
+  # ASSUMPTION: the point whose lowest pass triggers the power cut (section 4: "when the barycenter
+  # of rotor crosses the vertical axis at the lower point"). The relay finds it on the synchronous
+  # component of the probe signal (fit over the last revolution; amb_control/relay.py).
+  #   probe_centre: the rotor centre the probes see (mean of the two probe planes, eq. 7), i.e. the
+  #     geometric centre. The state x of eq. 6 is this point: the unbalance enters eq. 6 as an
+  #     applied force, which is the equation of the geometric centre, although the paper calls x
+  #     the barycenter. So the paper's simulation cut here. Default.
+  #   mass_centre: the barycentre, geometric centre + e_r (cos theta_r, sin theta_r): the paper's
+  #     words. Its orbit leads the probe centre's by arg(k + j w c) of eq. 4 for the sampled
+  #     controller (41.2 deg, 0.57 ms at 200 Hz), which the controller adds to the fitted phase
+  #     (it knows no rotor angle).
+  cut_reference: probe_centre
 
 probe:
   # Eddy-current probes at the two sensor planes (the controller's and the DAQ's signal).
   sensitivity_V_per_mm: 20.0         # G_s = 20 kV/m, section 2
-  noise_rms_mV: 0.0                  # ASSUMPTION: ideal probes by default (set > 0 to add noise)
+  # ASSUMPTION: ideal probes by default (set > 0 to add white noise, rms per channel; the controller,
+  # its power-cut trigger and the DAQ all see the noisy signal)
+  noise_rms_mV: 0.0
   bandwidth_hz: 0.0                  # ASSUMPTION: 0 = no probe low-pass (ideal)
 
 contact:
@@ -135,7 +156,13 @@ thermal:
   drag_heat_share_to_inner_race: 0.5
 
 # Instruments of the rig's DAQ (daq_node; loaded and validated by amb_daq.params). The probes
-# themselves are the plant's `probe:` section: one probe signal feeds controller and DAQ.
+# themselves are the plant's `probe:` section: one probe signal feeds controller and DAQ (it has
+# no output range: below the 0 V floor of eq. 1, i.e. a journal more than 125 um towards a probe,
+# the volts go negative instead of clipping).
+# The paper's signal path (section 4, Fig. 10): eddy-current probes, a fibre sensor on the shaft
+# and two on "the inner and intermediate races" (t_bi1, t_bo1: the left CB), IR thermometers for
+# the inner races; three NI-9215 boards "collect all the sensor signals except the temperature
+# signals". The paper's layout is `on_both_catcher_bearings: false` with `through_ni9215: false`.
 daq:
   ni9215:
     # Three NI-9215 boards, 4 simultaneously sampled channels each, +-10 V, 16 bit, <= 100 kS/s/ch.
@@ -149,7 +176,7 @@ daq:
     frame_period_ms: 1.0             # ASSUMPTION: one raw frame (batch) per board per 1 ms
 
   stripe_sensors:
-    # Fiber-optic reflective sensors reading black/white stripes; their 0/5 V pulse output is an
+    # Fibre-optic reflective sensors reading black/white stripes; their 0/5 V pulse output is an
     # NI-9215 channel, and the speed is computed from the sampled edges as a LabVIEW loop would.
     stripes_rotor: 8                 # ASSUMPTION: stripes per turn on the shaft
     stripes_inner_race: 8            # ASSUMPTION: stripes per turn on each inner race
@@ -160,6 +187,17 @@ daq:
     update_rate_hz: 1000.0           # ASSUMPTION: speed published every 1 ms (sim time)
     window_ms: 5.0                   # ASSUMPTION: speed = edges counted over the last 5 ms ...
     timeout_ms: 100.0                # ... or from the last two edges; 0 rad/s after 100 ms without one
+    # ASSUMPTION (sensor count): the paper reads the rotor and one CB's inner and intermediate
+    # race (three fibre sensors). The emulation puts one on each race of both CBs as well (five),
+    # so that both CBs can be compared with the truth. false = the paper's three (rotor, left inner
+    # race, left intermediate race); /daq/speed then names only those.
+    on_both_catcher_bearings: true
+    # ASSUMPTION (direction): the paper's fibre sensors read one stripe track, which gives the
+    # speed but not its sense: /daq/speed velocities are magnitudes (>= 0). true = a second sensor
+    # a quarter stripe pitch behind each (a quadrature pair, two channels per sensor; needs
+    # 0.25 < duty_cycle < 0.75), and the velocities are signed. Two channels for each of five
+    # sensors do not fit the 12 channels: quadrature needs on_both_catcher_bearings: false.
+    quadrature: false
 
   ir_thermometer:
     # Infrared thermometer on each inner race, driven by the plant's lumped thermal model.
@@ -170,6 +208,11 @@ daq:
     update_rate_hz: 100.0            # ASSUMPTION: reading refreshed (and published) at 100 Hz
     output_low_C: 0.0                # analog output 0 V at this temperature ...
     output_high_C: 100.0             # ... 10 V at this one (linear, sampled by an NI-9215 channel)
+    # ASSUMPTION (signal path): the emulation samples the thermometers' analog outputs on NI-9215
+    # channels and converts the volts back to degC (the ADC's LSB adds 1.5 mK). false = the paper's
+    # path: its boards collect every signal except the temperatures; /daq/temperature then carries
+    # the thermometers' own readings and their channels are spare.
+    through_ni9215: true
 
 simulation:
   relative_tolerance: 1.0e-6         # integrator error control (rtol)

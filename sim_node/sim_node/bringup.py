@@ -222,6 +222,9 @@ class Bench:
         self.params_file = Path(params_file) if params_file else default_params_file()
         self.sets = dict(sets or {})
         self.nodes = tuple(nodes)
+        if "sim_node" in self.nodes and "daq_node" in self.nodes:
+            # the plant's sample 0 waits for the recorder's truth/loop reader: its ring starts there
+            self.sets.setdefault("sim_node.startup_recorders", 1)
         # closed to other machines unless env opens it on purpose (network_env, README "Network")
         self.env = network_env({**os.environ, **(env or {})})
         self.env["PYTHONUNBUFFERED"] = "1"
@@ -229,6 +232,8 @@ class Bench:
         self.namespace = namespace
         self.procs: dict[str, NodeProcess] = {}
         self.affinity = dict(affinity or {})       # node -> CPUs it may run on (benchmarks)
+        self.stop_signals: dict[str, int] = {}    # node -> last signal stop() sent it
+        self.stop_grace = None
         self._tmp = None
 
     def command(self, name) -> list[str]:
@@ -271,13 +276,19 @@ class Bench:
         return None
 
     def stop(self, grace=15.0) -> dict:
-        """SIGINT all, then SIGTERM, then SIGKILL; returns {name: exit code}."""
+        """SIGINT all, then SIGTERM, then SIGKILL; returns {name: exit code}.
+
+        :attr:`stop_signals` then says, per node that was still running, the last signal it was
+        sent (SIGTERM or SIGKILL: it did not stop on SIGINT within ``grace`` seconds).
+        """
+        self.stop_grace = grace
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
             alive = [p for p in self.procs.values() if p.poll() is None]
             if not alive:
                 break
             for p in alive:
                 p.signal(sig)
+                self.stop_signals[p.name] = sig
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(p.poll() is None for p in alive):
                 time.sleep(0.05)
@@ -287,6 +298,30 @@ class Bench:
             self._tmp.cleanup()
             self._tmp = None
         return {n: p.poll() for n, p in self.procs.items()}
+
+    def ended_badly(self, codes: dict) -> dict:
+        """{node: reason} for every node of ``codes`` (from :meth:`stop`) that did not end cleanly.
+
+        Clean is exit code 0 (the nodes handle SIGINT/SIGTERM and exit 0, a recorder with its bag
+        finished). Anything else is named: a non-zero exit code (with the node's last line), death
+        by a signal, a node that had to be killed because it did not stop on SIGINT in time.
+        """
+        out = {}
+        for name, code in codes.items():
+            sent = self.stop_signals.get(name)
+            late = ""
+            if sent in (signal.SIGTERM, signal.SIGKILL):
+                late = f"; it did not stop within {self.stop_grace:g} s of SIGINT and was sent {signal.Signals(sent).name}"
+            if code is None:
+                out[name] = "still running after SIGKILL"
+            elif code < 0:
+                how = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+                why = " (before it could handle SIGINT: still starting up?)" if -code == signal.SIGINT else ""
+                out[name] = f"killed by {how}{why}{late}"
+            elif code > 0:
+                out[name] = f"exit code {code}{late} (last line: {self.procs[name].last_error()})"
+            # exit 0, after SIGTERM too: it stopped cleanly (late), not a failure
+        return out
 
     def __enter__(self):
         return self.start()
@@ -354,6 +389,19 @@ class Client:
         finally:
             self.node.destroy_client(cli)
 
+    def wait_for_service(self, service: str, timeout: float):
+        """Spin until ``service`` (std_srvs/Trigger) has a server; TimeoutError after ``timeout`` s."""
+        from std_srvs.srv import Trigger
+        cli = self.node.create_client(Trigger, service)
+        try:
+            deadline = time.monotonic() + timeout
+            while not cli.service_is_ready():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"service {self._full(service)} not available within {timeout:g} s")
+                self.executor.spin_once(timeout_sec=0.1)
+        finally:
+            self.node.destroy_client(cli)
+
     def spin_for(self, seconds: float):
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
@@ -370,9 +418,91 @@ class Client:
             self.rclpy.shutdown()
 
 
+# ---- the recorder's pre-trigger window ----------------------------------------------------------
+RECORDER_STATE_TOPIC = "/daq/recording"
+#: wall seconds (from the command's start) a fail call gives discovery to show a recorder before it
+#: cuts without one: 2 s was too short for a daq_node on a loaded 2-core machine
+RECORDER_DISCOVERY_S = 6.0
+
+
+class RecorderWatch:
+    """daq_node's recorder state (``/daq/recording``, JSON, transient local) on a :class:`Client`.
+
+    ``armed`` in that state: a trigger now gets the whole pre-trigger window (the ring holds
+    truth and loop rows without a gap over ``pre_trigger_s``; daq_node/README.md).
+    """
+
+    def __init__(self, client):
+        # rclpy message and QoS types: imported where the ROS client starts (see Client)
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+        self.client = client
+        self.last = None
+        client.node.create_subscription(String, RECORDER_STATE_TOPIC, self._on_state, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+    def _on_state(self, msg):
+        try:
+            self.last = json.loads(msg.data)
+        except ValueError:
+            pass
+
+    def present(self) -> bool:
+        return self.client.node.count_publishers(RECORDER_STATE_TOPIC) > 0
+
+    def ready(self) -> bool:
+        st = self.last or {}
+        return bool(st.get("armed") or st.get("recording"))
+
+    def describe(self) -> str:
+        st = self.last or {}
+        a, b = st.get("buffer_from_s"), st.get("buffer_to_s")
+        held = f"{b - a:.4f} s" if a is not None and b is not None else "nothing"
+        return f"the recorder's ring holds {held} of its {st.get('pre_trigger_s', float('nan')):g} s pre-trigger window"
+
+    def wait_armed(self, timeout: float, check=None, log=None) -> dict:
+        """Spin until the recorder is armed (or recording); TimeoutError after ``timeout`` wall s."""
+        deadline = time.monotonic() + timeout
+        last_print = time.monotonic()
+        while not self.ready():
+            if check is not None:
+                check()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"daq_node did not hold its pre-trigger window within {timeout:g} s: "
+                                   f"{self.describe() if self.last else 'no recorder state on /daq/recording'}")
+            if log is not None and time.monotonic() - last_print > 10.0:
+                last_print = time.monotonic()
+                log(f"waiting: {self.describe()}")
+            self.client.spin_for(0.1)
+        return self.last
+
+
+def wait_for_recorder(client, timeout: float, log=None, watch=None, since=None) -> str:
+    """Before a cut: if a recorder (daq_node) is on the graph, wait until it is armed. Returns
+    what was done, for the log. Discovery is given RECORDER_DISCOVERY_S from ``since``."""
+    watch = watch or RecorderWatch(client)
+    deadline = (time.monotonic() if since is None else since) + RECORDER_DISCOVERY_S
+    while not (watch.present() and watch.last is not None):
+        if time.monotonic() > deadline:
+            return (f"no recorder on /daq/recording within {RECORDER_DISCOVERY_S:g} s of discovery: "
+                    f"cut without waiting")
+        client.spin_for(0.1)
+    if not watch.ready() and log is not None:
+        log(f"waiting for the recorder: {watch.describe()}")
+    st = watch.wait_armed(timeout, log=log)
+    return "recorder recording" if st.get("recording") else "recorder armed (pre-trigger window held)"
+
+
 def cmd_trigger(service: str, args) -> int:
+    t0 = time.monotonic()
     client = Client()
     try:
+        if service == "fail" and not getattr(args, "no_recorder_wait", False):
+            def note(text):
+                print(f"amb-bench: {text}", file=sys.stderr, flush=True)
+            watch = RecorderWatch(client)          # subscribed from the start: discovery runs meanwhile
+            client.wait_for_service(service, args.wait)
+            note(wait_for_recorder(client, args.timeout, log=note, watch=watch, since=t0))
         ok, message = client.trigger(service, timeout=args.timeout, wait_service=args.wait)
     except TimeoutError as exc:
         print(f"amb-bench: {exc}", file=sys.stderr)
@@ -381,6 +511,70 @@ def cmd_trigger(service: str, args) -> int:
         client.close()
     print(f"success: {str(ok).lower()}\nmessage: {message}")
     return 0 if ok else 1
+
+
+# ---- one bench per domain -------------------------------------------------------------------------
+#: the hardware-in-the-loop topics (relative to the namespace): one plant and one controller each
+LOOP_TOPICS = ("sensor_voltage", "control_current")
+#: wall seconds a new participant listens for an existing bench before amb-bench starts one.
+#: Discovery of a running bench on this machine (shared memory, loopback) took 0.2-0.6 s here;
+#: the margin is for a loaded machine. A bench found earlier ends the wait at once.
+GRAPH_WAIT_S = 3.0
+
+
+def bench_on_graph(nodes=tuple(NODES), namespace="/amb", wait=GRAPH_WAIT_S) -> list[str]:
+    """What of a bench is already on this process's ROS domain: [] if nothing, else descriptions.
+
+    Looks (for up to ``wait`` wall seconds, from a participant of its own) for nodes called
+    ``nodes`` in ``namespace`` and for publishers on the loop topics. A second plant or
+    controller on the same domain joins the first bench's loop (both controllers see both sample
+    streams), so ``amb-bench up`` refuses to start then.
+    """
+    # rclpy only here (as in Client): the launch file and the network helpers import this module
+    # on machines and in processes that never start a participant
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    ns = "/" + namespace.strip("/")
+    ctx = Context()
+    # no rclpy signal handlers: Ctrl-C stays amb-bench's
+    rclpy.init(args=None, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    found: list[str] = []
+    try:
+        node = Node("amb_bench_graph_check", context=ctx, start_parameter_services=False, enable_rosout=False)
+        deadline = time.monotonic() + wait
+        present: set[str] = set()
+        pubs = dict.fromkeys(LOOP_TOPICS, 0)
+        while True:
+            present |= {f"{ns}/{n}" for n, where in node.get_node_names_and_namespaces()
+                        if where == ns and n in nodes}
+            for t in LOOP_TOPICS:
+                pubs[t] = max(pubs[t], node.count_publishers(f"{ns}/{t}"))
+            found = ([f"nodes {', '.join(sorted(present))}"] if present else []) + \
+                [f"{n} publisher{'s' if n > 1 else ''} on {ns}/{t}" for t, n in pubs.items() if n]
+            if found:
+                # the rest of that bench arrives within moments: name all of it
+                deadline = min(deadline, time.monotonic() + 1.0)
+            if time.monotonic() >= deadline:
+                return found
+            time.sleep(0.05)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def refuse_if_bench_running(prog: str, nodes) -> None:
+    """Exit (code 2, one line naming the domain) when a bench is on this domain already."""
+    found = bench_on_graph(nodes)
+    if found:
+        domain = os.environ.get("ROS_DOMAIN_ID") or "0 (ROS_DOMAIN_ID unset)"
+        print(f"{prog}: refused: a bench is already running on ROS_DOMAIN_ID={domain} ({'; '.join(found)}); "
+              f"stop it, or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
+        raise SystemExit(2)
 
 
 # ---- up ------------------------------------------------------------------------------------------
@@ -417,6 +611,8 @@ def foxglove_bridge_sets(args, sets: dict) -> list[str]:
 
 
 def cmd_up(args) -> int:
+    if not args.stop_grace >= 0.0:
+        raise SystemExit(f"amb-bench: --stop-grace {args.stop_grace!r} is out of range: accepted [0, inf) s")
     sets = _parse_sets(args.set)
     if args.catcher:
         sets["sim_node.catcher"] = args.catcher
@@ -424,6 +620,8 @@ def cmd_up(args) -> int:
     nodes = ["sim_node", "controller_node"] + ([] if args.no_daq else ["daq_node"])
     nodes += foxglove_bridge_sets(args, sets)
     bench = Bench(args.params, sets, nodes)
+    # a second bench on this domain would share the first one's loop: refuse before starting any node
+    refuse_if_bench_running("amb-bench", nodes)
     stop = {"sig": None}
 
     def on_signal(signum, _frame):
@@ -435,6 +633,7 @@ def cmd_up(args) -> int:
     print(f"amb-bench: {network_summary(bench.env)}", flush=True)
     bench.start()
     code = 0
+    ended = None
     while stop["sig"] is None:
         ended = bench.check()
         if ended is not None:
@@ -449,18 +648,21 @@ def cmd_up(args) -> int:
         time.sleep(0.1)
     if stop["sig"] is not None:
         print("amb-bench: stopping (Ctrl-C)", flush=True)
-    codes = bench.stop()
-    bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, None)}
+    codes = bench.stop(grace=args.stop_grace)
     print("amb-bench: stopped: " + ", ".join(f"{n} exit {c}" for n, c in codes.items()), flush=True)
-    return code or (1 if bad and stop["sig"] is None else 0)
+    # whatever made us stop, a node that did not end cleanly (a bag left unfinished, a crash on
+    # the way down) makes the exit code non-zero, and each one is named
+    failed = ended[0] if ended is not None and ended[1] != 0 else None
+    bad = {n: why for n, why in bench.ended_badly(codes).items() if n != failed}
+    for name, why in bad.items():
+        print(f"amb-bench: {name} did not stop cleanly: {why}", file=sys.stderr, flush=True)
+    return 1 if code or bad else 0
 
 
 # ---- demo ----------------------------------------------------------------------------------------
 def run_recorded_drop(catcher, args, log=print) -> str:
-    """One bench run: up, wait for levitation, fail, wait for the DAQ's bag, down. Returns the bag."""
-    from std_msgs.msg import String
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
+    """One bench run: up, wait for levitation and the recorder's pre-trigger window, fail, wait for
+    the DAQ's bag, down. Returns the bag."""
     sets = {"sim_node.catcher": catcher, "sim_node.seed": args.seed, "daq_node.catcher": catcher,
             "daq_node.bag_dir": str(Path(args.bags).resolve()), "daq_node.auto_trigger": True,
             "daq_node.post_trigger_s": args.after_drop}
@@ -471,14 +673,8 @@ def run_recorded_drop(catcher, args, log=print) -> str:
     try:
         bench.start()
         client = Client("amb_bench_demo")
-        status = {"last": None}
+        watch = RecorderWatch(client)
         sim_t = {"t": 0.0}
-
-        def on_status(msg):
-            try:
-                status["last"] = json.loads(msg.data)
-            except ValueError:
-                pass
 
         def on_diag(msg):
             for s in msg.status:
@@ -488,8 +684,6 @@ def run_recorded_drop(catcher, args, log=print) -> str:
                             sim_t["t"] = float(kv.value)
 
         from diagnostic_msgs.msg import DiagnosticArray
-        client.node.create_subscription(String, "/daq/recording", on_status, QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         client.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
 
         def check():
@@ -504,12 +698,14 @@ def run_recorded_drop(catcher, args, log=print) -> str:
         if not ok:
             raise SystemExit(f"amb-bench demo: [{catcher}] the rotor did not levitate: {message}")
         log(f"[{catcher}] restore: {message}")
-        deadline = time.monotonic() + 60.0
-        while status["last"] is None:
-            check()
-            if time.monotonic() > deadline:
-                raise SystemExit("amb-bench demo: daq_node published no recording status within 60 s")
-            client.spin_for(0.1)
+        # the cut only once the recorder's ring holds its whole pre-trigger window (a bag that
+        # starts at the cut, or later, is no drop record)
+        try:
+            st = watch.wait_armed(args.timeout, check=check, log=lambda text: log(f"[{catcher}] {text}"))
+        except TimeoutError as exc:
+            raise SystemExit(f"amb-bench demo: [{catcher}] {exc}") from None
+        log(f"[{catcher}] recorder armed: ring {st['buffer_from_s']:.4f}..{st['buffer_to_s']:.4f} s "
+            f"(pre-trigger {st['pre_trigger_s']:g} s)")
         ok, message = client.trigger("fail", timeout=args.timeout)
         if not ok:
             raise SystemExit(f"amb-bench demo: [{catcher}] fail refused: {message}")
@@ -519,12 +715,15 @@ def run_recorded_drop(catcher, args, log=print) -> str:
         last_print = time.monotonic()
         while True:
             check()
-            st = status["last"] or {}
+            st = watch.last or {}
             if st.get("recording"):
                 seen_recording = True
             elif seen_recording or st.get("state") in ("closed", "failed"):
                 if st.get("state") == "closed" and st.get("bag"):
-                    log(f"[{catcher}] bag {st['bag']}: {st.get('written')} messages, {st.get('lost')} lost")
+                    window = ("its whole window" if st.get("complete") else
+                              "NOT its whole window (see its custom_data covered_from_s/covered_to_s)")
+                    log(f"[{catcher}] bag {st['bag']}: {st.get('written')} messages, {st.get('lost')} lost, "
+                        f"holds {window}")
                     return st["bag"]
                 if st.get("state") == "failed":
                     raise SystemExit(f"amb-bench demo: [{catcher}] recording failed: {st.get('error')}")
@@ -555,6 +754,7 @@ def cmd_demo(args) -> int:
         return 2
     # amb-analyze with this interpreter: no dependence on PATH (make demo runs .venv/bin/amb-bench)
     analyze = [sys.executable, "-m", "amb_daq.report"]
+    refuse_if_bench_running("amb-bench demo", tuple(NODES))
     Path(args.bags).mkdir(parents=True, exist_ok=True)
     bags = {}
     for catcher in ("ddcb", "sdcb"):
@@ -582,10 +782,17 @@ def main(argv=None) -> int:
                          f"(default {FOXGLOVE_PORT})")
     up.add_argument("--foxglove-address", metavar="ADDRESS",
                     help="serve the live view on ADDRESS instead of loopback (opens it to other machines)")
-    for name, help_ in (("fail", "cut the AMB power (/amb/fail)"), ("restore", "re-levitate (/amb/restore)")):
+    up.add_argument("--stop-grace", type=float, default=15.0, metavar="SECONDS",
+                    help="on Ctrl-C, wall seconds each node gets to stop on SIGINT before SIGTERM (then SIGKILL "
+                         "5 s later); default 15")
+    for name, help_ in (("fail", "cut the AMB power (/amb/fail); with daq_node on the graph, once its "
+                                 "pre-trigger window is held"), ("restore", "re-levitate (/amb/restore)")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--timeout", type=float, default=120.0, help="wall seconds to wait for the answer")
         p.add_argument("--wait", type=float, default=30.0, help="wall seconds to wait for the service")
+        if name == "fail":
+            p.add_argument("--no-recorder-wait", action="store_true",
+                           help="cut without waiting for daq_node's pre-trigger window")
     demo = sub.add_parser("demo", help="levitate, drop onto a DDCB then an SDCB, record two bags, analyse")
     demo.add_argument("--bags", default="bags", help="bag directory (default bags/)")
     demo.add_argument("--after-drop", type=float, default=0.5, help="recorded sim seconds after the cut")

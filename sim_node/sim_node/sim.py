@@ -21,6 +21,7 @@ positions per catcher bearing, and events.
 from __future__ import annotations
 
 import array
+import importlib.util
 import json
 import math
 import sys
@@ -81,12 +82,41 @@ def sim_specs(params):
              "journal topics", 1e-6, 1.0, read_only=True),
         Spec("duration_s", float, 0.0, "s, sim time", "stop after this sim time (0 = run until stopped)",
              0.0, 1e6, read_only=True),
-        Spec("command_current_limit_A", float, 10.0, "A", "commands with a larger |current| are refused",
+        Spec("command_current_limit_A", float, params.command_current_limit, "A", "commands with a larger "
+             "|current| are refused (the last good one is held); default paper.yaml "
+             "amb.command_current_limit_per_bias x bias_current_A = I0, where eq. 2's linear law ends",
              1e-3, 1e3),
         Spec("startup_subscribers", int, 0, "readers", "lockstep: before sample 0, wait (startup_timeout_s) "
              "until sensor_voltage has this many readers, e.g. controller + recorder, so none misses the "
              "start (0 = the controller's answer is enough)", 0, 100, read_only=True),
+        Spec("startup_recorders", int, 0, "readers", "every mode: before sample 0, wait (startup_timeout_s) "
+             "until truth/loop has this many readers (daq_node records it), so a recorder's pre-trigger "
+             "ring starts at sample 0 (0 = do not wait; amb-bench sets 1 when it starts daq_node)",
+             0, 100, read_only=True),
     ]
+
+
+class PlantState:
+    """The plant's state as ``plant_state`` carries it (JSON), rebuilt at every state change.
+
+    ``{"t", "kind", "cb", "detail"}`` of the change (as on ``events``), ``power`` ("on"/"off"
+    after it), ``session`` (the ``start`` event of this plant session), ``last`` (kind -> the
+    latest event of each state kind so far) and ``count`` (kind -> how many).
+    """
+
+    def __init__(self):
+        self.session = None
+        self.last: dict[str, dict] = {}
+        self.count: dict[str, int] = {}
+
+    def change(self, event: dict, powered: bool) -> dict:
+        kind = event["kind"]
+        if kind == "start":
+            self.session, self.last, self.count = event, {}, {}
+        self.last[kind] = event
+        self.count[kind] = self.count.get(kind, 0) + 1
+        return {**event, "power": "on" if powered else "off", "session": self.session,
+                "last": dict(self.last), "count": dict(self.count)}
 
 
 class _Stop(Exception):
@@ -126,13 +156,13 @@ class SimNode:
         from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
-        from geometry_msgs.msg import PointStamped, WrenchStamped
+        from geometry_msgs.msg import PointStamped, TransformStamped, WrenchStamped
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.clock import Clock as RosClock, ClockType
         from rclpy.qos import QoSProfile
 
         from amb_plant import Plant
+        from amb_plant.frames import CB_FRAMES, ROTOR_FRAME, static_frames
         from amb_plant.model import layout as L
         from amb_plant.sensors import EddyCurrentProbes
         from amb_plant.truth import TRUTH_COLUMNS, COLUMN
@@ -156,6 +186,8 @@ class SimNode:
         self.L, self.S, self.LS, self.COLUMN = L, S, LS, COLUMN
         self.Float64MultiArray, self.Clock, self.String = Float64MultiArray, Clock, String
         self.JointState, self.WrenchStamped, self.PointStamped = JointState, WrenchStamped, PointStamped
+        self.TransformStamped = TransformStamped
+        self.static_frames, self.rotor_frame, self.cb_frames = static_frames, ROTOR_FRAME, CB_FRAMES
 
         self.rate = float(v["sample_rate_hz"])
         self.ts = 1.0 / self.rate
@@ -191,17 +223,25 @@ class SimNode:
         self.contact_pubs = [node.create_publisher(WrenchStamped, t, LS.TRUTH_QOS) for t in LS.CONTACT_TOPICS]
         self.journal_pubs = [node.create_publisher(PointStamped, t, LS.TRUTH_QOS) for t in LS.JOURNAL_TOPICS]
         self.event_pub = node.create_publisher(String, LS.EVENTS_TOPIC, LS.EVENTS_QOS)
+        self.state_pub = node.create_publisher(String, LS.PLANT_STATE_TOPIC, LS.PLANT_STATE_QOS)
+        self.plant_state = PlantState()
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self._publish_static_frames()
         self.sensor_pub = self.inbox = None
         self.controller = None
         if self.embedded:
             from controller_node.controller_ros import ControllerServices
-            self.controller = ControllerServices(node, params, sample_rate=self.rate,
-                                                 callback_group=ReentrantCallbackGroup())
+            self.controller = ControllerServices(node, params, sample_rate=self.rate)
         else:
             self.sensor_pub = node.create_publisher(Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
             self._sensor_msg = Float64MultiArray()
             self.inbox = LS.Inbox(node, Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
+
+        # topics this plant must be the only writer of (or share with exactly one controller):
+        # a second writer is a second bench on the domain (README, "one bench per domain")
+        self._single_writer_topics = [self.clock_pub.topic_name]
+        if not self.embedded:
+            self._single_writer_topics += [self.sensor_pub.topic_name, self.inbox.sub.topic_name]
 
         # ---- truth batch layout (fixed) --------------------------------------------------------
         self.columns = TRUTH_COLUMNS
@@ -253,9 +293,39 @@ class SimNode:
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     def event(self, kind: str, t: float, cb=None, detail: str = "") -> None:
+        e = {"t": t, "kind": kind, "cb": cb, "detail": detail}
         msg = self.String()
-        msg.data = json.dumps({"t": t, "kind": kind, "cb": cb, "detail": detail})
+        msg.data = json.dumps(e)
         self.event_pub.publish(msg)
+        if kind in self.LS.PLANT_STATE_KINDS:
+            state = self.String()
+            state.data = json.dumps(self.plant_state.change(e, self.powered))
+            self.state_pub.publish(state)
+
+    def _publish_static_frames(self):
+        """The frames the headers name (amb_plant.frames), latched: geometry_msgs/TransformStamped
+        on ``frames``, and tf2_msgs/TFMessage on /tf_static where tf2_msgs is installed."""
+        LS = self.LS
+        frames = []
+        for parent, child, (x, y, z) in self.static_frames(self.params):
+            tf = self.TransformStamped()
+            tf.header.stamp = self._stamp(0.0)
+            tf.header.frame_id = parent
+            tf.child_frame_id = child
+            tf.transform.translation.x, tf.transform.translation.y, tf.transform.translation.z = x, y, z
+            tf.transform.rotation.w = 1.0
+            frames.append(tf)
+        self.frames_pub = self.node.create_publisher(self.TransformStamped, LS.FRAMES_TOPIC,
+                                                     LS.static_frames_qos(len(frames)))
+        for tf in frames:
+            self.frames_pub.publish(tf)
+        self.tf_static_pub = None
+        if importlib.util.find_spec("tf2_msgs") is not None:
+            # optional: a ROS install has tf2_msgs (the PyPI wheels do not), then the standard
+            # /tf_static too
+            from tf2_msgs.msg import TFMessage
+            self.tf_static_pub = self.node.create_publisher(TFMessage, LS.TF_STATIC_TOPIC, LS.static_frames_qos(1))
+            self.tf_static_pub.publish(TFMessage(transforms=frames))
 
     def _plant_events(self):
         events = self.plant.events
@@ -405,7 +475,7 @@ class SimNode:
         stamp = self._stamp(row[C["t"]])
         js = self.JointState()
         js.header.stamp = stamp
-        js.header.frame_id = "amb_rotor"
+        js.header.frame_id = self.rotor_frame
         js.name = list(self.LS.JOINT_NAMES)
         js.position = [row[C["rotor_angle"]]] + [row[C[f"{cb}_{r}_race_angle"]] for cb in ("left", "right")
                                                  for r in ("inner", "intermediate")]
@@ -415,14 +485,14 @@ class SimNode:
         for j, cb in enumerate(("left", "right")):
             w = self.WrenchStamped()
             w.header.stamp = stamp
-            w.header.frame_id = f"cb_{cb}"
+            w.header.frame_id = self.cb_frames[j]
             w.wrench.force.x = row[C[f"{cb}_contact_force_x"]]
             w.wrench.force.y = row[C[f"{cb}_contact_force_y"]]
             w.wrench.torque.z = -self.rotor_radius * row[C[f"{cb}_friction_force"]]
             self.contact_pubs[j].publish(w)
             pt = self.PointStamped()
             pt.header.stamp = stamp
-            pt.header.frame_id = f"cb_{cb}"
+            pt.header.frame_id = self.cb_frames[j]
             pt.point.x = row[C[f"{cb}_journal_x"]]
             pt.point.y = row[C[f"{cb}_journal_y"]]
             self.journal_pubs[j].publish(pt)
@@ -440,8 +510,11 @@ class SimNode:
         if now > t0:
             st["rate"] = (st["samples"] - n0) / (now - t0)
         self._rate_mark = (now, st["samples"])
+        counts, clash = D.publisher_clash(self.node, self._single_writer_topics)
         if st["integrator_failures"]:
             level, message = D.ERROR, "integrator failure: the plant stopped"
+        elif clash:
+            level, message = D.ERROR, clash
         elif st["degraded"]:
             level, message = D.ERROR, "controller timed out: amplifier power lost, running paced"
         elif st["waiting_since"] is not None:
@@ -455,7 +528,8 @@ class SimNode:
                       sample=self.k, sim_time_s=t, sample_rate_hz=self.rate, samples_per_wall_s=st["rate"],
                       controller_timeouts=st["timeouts"], refused_commands=st["refused"],
                       last_refusal=st["last_refusal"], stale_commands=st["stale"],
-                      integrator_failures=st["integrator_failures"], power="on" if self.powered else "off")
+                      integrator_failures=st["integrator_failures"], power="on" if self.powered else "off",
+                      **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
         msg = D.array(self._stamp(t), [D.status("amb/sim_node: lockstep", level, message, values)])
         self.diag_pub.publish(msg)
 
@@ -524,6 +598,11 @@ class SimNode:
         raise TimeoutError(f"no controller answered on control_current within startup_timeout_s = "
                            f"{timeout:g} s")
 
+    def close(self) -> None:
+        """Before the node goes (amb_ros.runner): stop serving fail/restore (embedded placement)."""
+        if self.controller is not None:
+            self.controller.close()
+
     def warm_up(self):
         """Compile the model (numba, cached on disk) before the loop starts."""
         from amb_plant import Plant
@@ -545,10 +624,28 @@ class SimNode:
             self.publish_diagnostics()
             return EXIT_OK
 
+    def _wait_for_recorders(self):
+        """Before sample 0: wait until truth/loop has ``startup_recorders`` readers."""
+        want = int(self.values["startup_recorders"])
+        if not want:
+            return
+        t0 = time.monotonic()
+        timeout = self.values["startup_timeout_s"]
+        self.log.info(f"waiting for {want} readers of truth/loop (recorders)")
+        while self.loop_pub.get_subscription_count() < want:
+            if self.stop_requested:
+                raise _Stop()
+            if time.monotonic() - t0 > timeout:
+                raise TimeoutError(f"truth/loop has {self.loop_pub.get_subscription_count()} readers after "
+                                   f"startup_timeout_s = {timeout:g} s: startup_recorders = {want}")
+            time.sleep(0.05)
+        time.sleep(0.3)        # let the readers' side of the match complete too
+
     def _loop(self) -> int:
         plant, ts = self.plant, self.ts
         LS = self.LS
         first = None
+        self._wait_for_recorders()
         if not self.embedded and self.mode == "lockstep":
             first = self._handshake()
         wall0 = time.monotonic()
