@@ -336,6 +336,16 @@ class LiveView:
             for raw, t_ns in list(self.history.get(topic, ())):
                 self._log(topic, raw, t_ns, count=False)
 
+    def recorder_state(self) -> dict | None:
+        """The recorder's last state (``/daq/recording`` JSON), None before the first one."""
+        kept = list(self.history[RECORDING_TOPIC])
+        if not kept:
+            return None
+        try:
+            return json.loads(self.codec.decode(kept[-1][0], "std_msgs/msg/String").data)
+        except ValueError:
+            return None
+
     def _event_time(self, topic, raw) -> int:
         if topic == EVENTS_TOPIC:
             try:

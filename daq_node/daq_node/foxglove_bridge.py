@@ -12,7 +12,9 @@ wakes ~50 times per wall second whatever the message rate (one executor callback
 woke it ~300 times and took the CPU from the lockstep loop at every wake-up); the executor only
 runs while a forwarded service call waits for its answer. The app's service calls on ``/amb/fail``, ``/amb/restore``,
 ``/daq/start_recording`` and ``/daq/stop_recording`` are forwarded to the ROS services of the
-same names and answered with their std_srvs/Trigger response.
+same names and answered with their std_srvs/Trigger response. Like ``amb-bench fail``, a Fail
+press waits until daq_node (if it is on the graph) holds its pre-trigger window, so the bag of
+the drop is whole.
 
 Parameters (read-only unless said): ``port`` (8765; 0 = any free port), ``address``
 (127.0.0.1), ``open_to_network`` (false: an address that is not loopback is refused, exit code
@@ -39,7 +41,8 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from amb_daq.live_view import DEFAULT_PORT, SERVICES, LiveView, LiveViewError, is_loopback, live_topics
+from amb_daq.live_view import (DEFAULT_PORT, RECORDING_TOPIC, SERVICES, LiveView, LiveViewError, is_loopback,
+                                live_topics)
 from daq_node.node import MSG_CLASSES
 from amb_ros.lockstep import NotExecuted
 
@@ -57,6 +60,9 @@ BRIDGE_PARAMETERS = {
     "poll_period_s": (0.02, "double", "wall seconds between two takes of the queued messages (s)", (0.001, 1.0),
                       True),
 }
+FAIL_SERVICE = "/amb/fail"
+#: wall seconds after start-up the bridge looks for a recorder (daq_node) before a cut
+RECORDER_DISCOVERY_S = 6.0
 #: wall seconds a forwarded call waits for its ROS service to be discovered
 SERVICE_WAIT_S = 5.0
 #: most messages taken from one subscription per poll (its queue depth is 10, events 100)
@@ -88,6 +94,7 @@ class FoxgloveBridge(Node):
         self.service_timeout_s = p["service_timeout_s"]
         self.clients_by_name = {name: self.create_client(Trigger, name) for name in SERVICES}
         self.calls_lock = threading.Lock()
+        self.started = time.monotonic()
         try:
             self.view = LiveView(self._call_service, address=p["address"], port=p["port"],
                                  open_to_network=p["open_to_network"], max_rate_hz=p["max_rate_hz"],
@@ -154,9 +161,24 @@ class FoxgloveBridge(Node):
             self.view.on_clock(latest)
         self.view.tick()
 
+    def _wait_for_recorder(self):
+        """Before a cut: with a recorder on the graph, wait until it is armed (or recording)."""
+        deadline = self.started + RECORDER_DISCOVERY_S
+        while self.count_publishers(RECORDING_TOPIC) == 0 or self.view.recorder_state() is None:
+            if time.monotonic() > deadline:
+                return                                   # no recorder: cut without waiting
+            time.sleep(0.05)
+        deadline = time.monotonic() + self.service_timeout_s
+        while not ((st := self.view.recorder_state() or {}).get("armed") or st.get("recording")):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"daq_node did not hold its pre-trigger window within {self.service_timeout_s:g} s")
+            time.sleep(0.05)
+
     def _call_service(self, name: str) -> bytes:
         """Call the ROS Trigger service ``name`` (from a foxglove-sdk worker thread) -> CDR response."""
         client = self.clients_by_name[name]
+        if name == FAIL_SERVICE:
+            self._wait_for_recorder()
         if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
             raise RuntimeError(f"service {name} not available (waited {SERVICE_WAIT_S:g} s)")
         done = threading.Event()

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import foxglove.layouts as fl
 
+from amb_daq.session import OUTPUT_TOPICS
 from amb_plant import load_parameters
 
 HERE = Path(__file__).resolve().parent
@@ -71,7 +72,8 @@ def build_layout(clearance_um: float) -> fl.Layout:
         ("/daq/speed.velocity[0]", "rotor, stripe sensor (DAQ)", {"line_style": "dashed"}),
     ])
     temperatures = _time_plot("inner-race temperature, IR thermometer (degC)", "degC", [
-        (f"/daq/temperature/{cb}_inner_race.temperature", f"{cb} inner race", {}) for cb in ("left", "right")])
+        (f"{topic}.temperature", topic.rsplit("/", 1)[1].replace("_", " "), {}) for topic in OUTPUT_TOPICS
+        if topic.startswith("/daq/temperature/")])
     signals_row = fl.SplitContainer(direction="row", items=[
         fl.SplitItem(content=forces), fl.SplitItem(content=speeds), fl.SplitItem(content=temperatures)])
     buttons = fl.SplitContainer(direction="row", items=[

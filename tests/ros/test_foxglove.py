@@ -256,7 +256,8 @@ def test_layout_file_is_generated_from_the_parameters():
     ros, outputs, services = layout_topics(layout)
     assert outputs == {"/foxglove_script/amb_orbit", "/foxglove_script/amb_event_list"}
     assert {"/amb/truth/signals", "/amb/events", "/amb/truth/joint_states", "/amb/truth/contact_left",
-            "/amb/truth/contact_right", "/daq/temperature/left_inner_race", "/diagnostics"} <= ros
+            "/amb/truth/contact_right", "/diagnostics"} <= ros
+    assert any(t.startswith("/daq/temperature/") for t in ros)
     assert services == {"/amb/fail", "/amb/restore", "/daq/start_recording", "/daq/stop_recording"}
 
 
