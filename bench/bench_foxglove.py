@@ -186,9 +186,10 @@ def phase_off(clock, length, settle):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pairs", type=int, default=6, help="off/on pairs (medians are reported)")
-    ap.add_argument("--phase", type=float, default=4.0, help="wall seconds measured per phase")
-    ap.add_argument("--settle", type=float, default=1.0, help="wall seconds left out at a phase's start")
+    ap.add_argument("--pairs", type=int, default=8, help="off/on pairs (medians are reported)")
+    ap.add_argument("--phase", type=float, default=5.0, help="wall seconds measured per phase")
+    ap.add_argument("--settle", type=float, default=3.0,
+                    help="wall seconds left out at a phase's start (the bridge's start-up and DDS discovery)")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "198")))
     args = ap.parse_args(argv)
     rate_hz = load_parameters().controller.sample_rate
