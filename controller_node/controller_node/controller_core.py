@@ -5,9 +5,10 @@
 * embedded (the gz_ros2_control pattern): ``sim_node`` with ``controller_placement: embedded``
   calls it in the plant's process, for fast runs and parameter sweeps.
 
-It is ``amb_control``'s discrete PID and power relay (the code ``amb_plant.scenario`` runs) plus
-what a bench controller needs around them: the fail/restore state machine and a levitation
-monitor on the probe signals. It is not thread-safe by itself: callers hold :attr:`lock`.
+It is ``amb_control``'s discrete PID (or a controller from a file, ``amb_control.lti``) and power
+relay (the code ``amb_plant.scenario`` runs) plus what a bench controller needs around them: the
+fail/restore state machine and a levitation monitor on the probe signals. It is not thread-safe
+by itself: callers hold :attr:`lock`.
 """
 from __future__ import annotations
 
@@ -18,6 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
+from amb_control.lti import LtiController, LtiDesign
+
+#: PidGains fields a controller from a file uses (its law replaces Kp, Ki, Kd, tau_d and G_a)
+FILE_LAW_FIELDS = ("setpoint", "current_limit")
 
 
 @dataclass
@@ -74,14 +79,26 @@ class LevitationMonitor:
 
 
 class ControllerCore:
-    """PID + amplifier + relay + levitation monitor for the four axes (x1, y1, x2, y2)."""
+    """Control law + amplifier + relay + levitation monitor for the four axes (x1, y1, x2, y2).
+
+    The law is the paper's PID (``gains``), or with ``design`` (an :class:`amb_control.lti.LtiDesign`
+    from a controller file) that law, saturated at ``gains.current_limit`` around ``gains.setpoint``.
+    """
 
     def __init__(self, params, sample_rate: float | None = None, immediate_cut: bool = False,
-                 criteria: LevitationCriteria | None = None, preload: bool = True, gains: PidGains | None = None):
+                 criteria: LevitationCriteria | None = None, preload: bool = True, gains: PidGains | None = None,
+                 design: LtiDesign | None = None):
         self.params = params
         self.gains = (gains or PidGains.from_params(params, sample_rate)).validated()
         self.sample_time = self.gains.sample_time
-        self.pid = DiscretePid(self.gains)
+        self.design = design
+        if design is not None:
+            if abs(design.sample_time - self.sample_time) > 1e-12 * self.sample_time:
+                raise ValueError(f"controller file discretised at {design.sample_time:g} s, the loop samples "
+                                 f"every {self.sample_time:g} s")
+            self.law = LtiController(design, self.gains.setpoint, self.gains.current_limit)
+        else:
+            self.law = DiscretePid(self.gains)
         self.relay = PowerRelay((params.gravity.gx, params.gravity.gy), immediate=immediate_cut)
         self.sensitivity = params.probe.sensitivity
         self.offset = 0.5 * params.amb.air_gap
@@ -100,17 +117,44 @@ class ControllerCore:
     # ---- state ----------------------------------------------------------------------
     def reset(self) -> None:
         """A new session (a plant that starts centred): PID pre-loaded, power on."""
-        self.pid.reset(self.static_current if self.preload else None)
+        self.law.reset(self.static_current if self.preload else None)
         self.relay.restore()
         self.monitor.reset()
         self.cut_k = None
         self.last_k = None
         self._auto_fired = False
 
+    @property
+    def pid(self):
+        """The control law (the name of the days when it was always the PID)."""
+        return self.law
+
+    @property
+    def kind(self) -> str:
+        return "pid" if self.design is None else self.design.kind
+
+    def describe(self) -> str:
+        g = self.gains
+        if self.design is None:
+            return (f"PID Kp={g.kp:g} Ki={g.ki:g} Kd={g.kd:g} tau_d={g.tau_d:g} s, G_a={g.amplifier_gain:g} A/V, "
+                    f"|i_c| <= {g.current_limit:g} A")
+        return f"{self.design.summary()}, |i_c| <= {g.current_limit:g} A"
+
     def set_gains(self, **changes) -> None:
-        """Change PID/amplifier constants bumplessly; raises ValueError naming a bad value."""
+        """Change PID/amplifier constants bumplessly; raises ValueError naming a bad value.
+
+        A controller from a file takes only ``setpoint`` and ``current_limit``.
+        """
+        if self.design is not None:
+            bad = sorted(set(changes) - set(FILE_LAW_FIELDS))
+            if bad:
+                raise ValueError(f"{bad[0]} does not apply: the controller is a {self.design.kind} from "
+                                 f"{self.design.source} (only setpoint and current_limit change)")
         self.gains = self.gains.with_changes(**changes)
-        self.pid.set_gains(self.gains)
+        if self.design is None:
+            self.law.set_gains(self.gains)
+        else:
+            self.law.set_limits(self.gains.setpoint, self.gains.current_limit)
 
     def set_criteria(self, **changes) -> None:
         for name, value in changes.items():
@@ -132,7 +176,7 @@ class ControllerCore:
         if self.auto_fail_at is not None and t >= self.auto_fail_at and not self._auto_fired:
             self._auto_fired = True
             self.relay.request_cut()
-        current = self.pid.update(volts)
+        current = self.law.update(volts)
         disp = self.displacement(volts)
         if self.relay.observe(t, disp):
             self.cut_k = k
@@ -147,8 +191,8 @@ class ControllerCore:
         return self.relay.request_cut(immediate)
 
     def restore(self, t: float | None = None) -> None:
-        """Power on again with the PID pre-loaded: the rotor lifts off the catcher bearings."""
-        self.pid.reset(self.static_current if self.preload else None)
+        """Power on again with the law pre-loaded: the rotor lifts off the catcher bearings."""
+        self.law.reset(self.static_current if self.preload else None)
         self.relay.restore()
         self.monitor.reset()
         self.cut_k = None

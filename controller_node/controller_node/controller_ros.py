@@ -14,6 +14,7 @@ from dataclasses import replace
 from std_srvs.srv import Trigger
 
 from amb_control import PidGains
+from amb_control.lti import ControllerFileError, load_controller_file
 from amb_ros.lockstep import FAIL_SERVICE, RESTORE_SERVICE
 from amb_ros.rosparams import Spec, StartupError, declare, install_set_callback
 
@@ -30,12 +31,20 @@ GAIN_FIELDS = {
     "current_limit_A": "current_limit",
 }
 CRITERIA_FIELDS = {"levitated_fraction": "fraction", "levitated_window_s": "window", "levitated_settle": "settle"}
+CONTROLLER_TYPES = ("pid", "transfer_function", "state_space")
+#: gains of the built-in PID; a controller from a file refuses changes of these
+PID_ONLY = ("kp", "ki_per_s", "kd_s", "tau_d_s", "amplifier_gain_A_per_V")
 
 
 def controller_specs(params, with_rate: bool = True) -> list[Spec]:
     """Parameters of the controller, defaults from the physics file (the paper's values)."""
     c = params.controller
     specs = [
+        Spec("controller_type", str, "pid", "", "control law: the paper's PID (kp ... below), or a "
+             "transfer_function / state_space from controller_file (README, controllers from a file)",
+             choices=CONTROLLER_TYPES, read_only=True),
+        Spec("controller_file", str, "", "", "controller file (YAML: type, domain, discretisation, num/den or "
+             "A/B/C/D, channels) for controller_type transfer_function or state_space", read_only=True),
         Spec("kp", float, c.kp, "V/V", "proportional gain Kp of G_c (eq. 3)", 0.0, 1e3),
         Spec("ki_per_s", float, c.ki, "1/s", "integral gain Ki of G_c (eq. 3)", 0.0, 1e6),
         Spec("kd_s", float, c.kd, "s", "derivative gain Kd of G_c (eq. 3)", 0.0, 1.0),
@@ -70,6 +79,26 @@ def controller_specs(params, with_rate: bool = True) -> list[Spec]:
     return specs
 
 
+def load_design(values: dict, sample_rate: float):
+    """The file controller named by ``controller_type``/``controller_file`` (None for the PID).
+
+    Raises StartupError with one line naming the file and the entry.
+    """
+    kind, path = values["controller_type"], values["controller_file"]
+    if kind == "pid":
+        if path:
+            raise StartupError(f"parameter 'controller_file' = {path!r} is not accepted with controller_type "
+                               f"'pid': set controller_type to transfer_function or state_space")
+        return None
+    if not path:
+        raise StartupError(f"parameter 'controller_file' = '' is not accepted: controller_type {kind!r} needs "
+                           f"a controller file")
+    try:
+        return load_controller_file(path, 1.0 / sample_rate, expected_type=kind)
+    except ControllerFileError as exc:
+        raise StartupError(str(exc)) from None
+
+
 def _limit_check(values: dict, current: dict) -> str | None:
     limit = values.get("current_limit_A", current.get("current_limit_A"))
     bias = values.get("bias_current_A", current.get("bias_current_A"))
@@ -97,15 +126,28 @@ class ControllerServices:
             raise StartupError(f"controller gains: {exc}") from None
         criteria = LevitationCriteria(params.radial_clearance,
                                       **{f: self.values[n] for n, f in CRITERIA_FIELDS.items()})
+        design = load_design(self.values, rate)
         self.core = ControllerCore(params, immediate_cut=self.values["immediate_cut"], criteria=criteria,
-                                   preload=self.values["integral_preload"], gains=gains)
+                                   preload=self.values["integral_preload"], gains=gains, design=design)
         self.core.auto_fail_at = self.values["auto_fail_at_s"] or None
-        install_set_callback(node, specs, self._apply, lambda proposed: _limit_check(proposed, self.values))
+        log = node.get_logger()
+        log.info(f"control law: {self.core.describe()}")
+        if design is not None and design.unstable:
+            log.warn(f"controller file {design.source}: {design.stability} (allowed; the loop may still be stable)")
+        install_set_callback(node, specs, self._apply, self._check_change)
         self.fail_srv = node.create_service(Trigger, FAIL_SERVICE, self._on_fail, callback_group=callback_group)
         self.restore_srv = node.create_service(Trigger, RESTORE_SERVICE, self._on_restore,
                                                callback_group=callback_group)
 
     # ---- parameters -------------------------------------------------------------------
+    def _check_change(self, proposed: dict) -> str | None:
+        if self.core.design is not None:
+            bad = [n for n in proposed if n in PID_ONLY]
+            if bad:
+                return (f"parameter '{bad[0]}' does not apply: controller_type is {self.core.design.kind} "
+                        f"(file {self.core.design.source}); only setpoint_V and current_limit_A change")
+        return _limit_check(proposed, self.values)
+
     def _apply(self, changes: dict) -> None:
         self.values.update(changes)
         core = self.core

@@ -57,9 +57,7 @@ class ControllerNode:
         self._mark = (time.monotonic(), 0)
         self.diag_timer = node.create_timer(1.0, self.publish_diagnostics,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.log.info(f"controller ready: {self.rate:g} Hz, Kp={self.core.gains.kp:g} Ki={self.core.gains.ki:g} "
-                      f"Kd={self.core.gains.kd:g} tau_d={self.core.gains.tau_d:g} s, G_a="
-                      f"{self.core.gains.amplifier_gain:g} A/V, |i_c| <= {self.core.gains.current_limit:g} A")
+        self.log.info(f"controller ready: {self.rate:g} Hz, {self.core.describe()}")
 
     def publish_diagnostics(self):
         from builtin_interfaces.msg import Time
@@ -86,7 +84,7 @@ class ControllerNode:
         values = dict(power=state, levitated=lev, orbit_radius_um=radius * 1e6 if not math.isnan(radius) else "n/a",
                       sim_time_s=t, samples=st["samples"], samples_per_wall_s=st["rate"],
                       duplicate_samples=st["duplicates"], refused_samples=st["refused"],
-                      last_refusal=st["last_refusal"], sessions=st["sessions"],
+                      last_refusal=st["last_refusal"], sessions=st["sessions"], controller=core.describe(),
                       seconds_since_last_sample="n/a" if silent is None else silent)
         ns = 0 if math.isnan(t) else int(round(t * 1e9))
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
