@@ -58,7 +58,7 @@ def clone(plant):
     twin.set_state(plant.y)
     twin.t, twin.h = plant.t, plant.h
     twin.mode[:] = plant.mode
-    twin.set_input(plant.u[:4], plant.u[4:])
+    twin.set_input(plant.u[:4], plant.u[4:8])
     return twin
 
 

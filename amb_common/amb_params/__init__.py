@@ -67,6 +67,10 @@ _SPECS: tuple[_Spec, ...] = (
     _f("amb.mu0_uH_per_m", "amb.mu0", 1e-6, *_POS, "uH/m"),
     _f("amb.air_gap_mm", "amb.air_gap", 1e-3, *_POS, "mm"),
     _f("amb.bias_current_A", "amb.bias_current", 1.0, 0.0, 50.0, "A", True),
+    _Spec("amb.force_model", "amb.force_model", 1.0, 0, 0, "", kind="choice", choices=("linear", "nonlinear")),
+    _f("amb.saturation_flux_density_T", "amb.saturation_flux_density", 1.0, 0.0, 10.0, "T", True),
+    _f("amb.amplifier_voltage_limit_V", "amb.amplifier_voltage_limit", 1.0, 0.0, 1e4, "V", True),
+    _f("amb.coil_resistance_ohm", "amb.coil_resistance", 1.0, 0.0, 1e3, "ohm", True),
     # controller
     _f("controller.Kp", "controller.kp", 1.0, 0.0, 1e3, "V/V", True),
     _f("controller.Ki_per_s", "controller.ki", 1.0, 0.0, 1e6, "1/s", True),

@@ -30,6 +30,18 @@ amb:
   # ASSUMPTION: Table 1 lost the bias current. 1.0 A gives k_x = 2.66e5 N/m, k_i = 66.6 N/A and
   # a bias flux density mu0*N*I0/(2*x0) = 0.33 T, typical of a small radial AMB.
   bias_current_A: 1.0
+  # Force law of each axis. linear: eq. 2, F = k_x x + k_i i_c (the paper's model; the default, so
+  # the paper's results do not move). nonlinear: the differential pair eq. 2 linearises,
+  # F = k[(I0+i)^2/(x0-x)^2 - (I0-i)^2/(x0+x)^2] with k = mu0 A N^2/4 (amb_plant.elements.amb).
+  force_model: linear
+  # ASSUMPTION (nonlinear only): gap flux density at which the iron saturates, B -> B_s tanh(B/B_s);
+  # 0 = no saturation. Silicon-steel laminations saturate at about 1.2-1.6 T; the bias flux is 0.33 T.
+  saturation_flux_density_T: 0.0
+  # ASSUMPTION: supply voltage of the current amplifier; the coil current then slews at
+  # (V_max - R I)/L with the coil inductance from the geometry, L = mu0 N^2 A/(2 g) (8.3 mH at the
+  # nominal gap). 0 = ideal current source (the paper's model: the current follows the command).
+  amplifier_voltage_limit_V: 0.0
+  coil_resistance_ohm: 1.0           # ASSUMPTION: coil resistance R (only with a voltage limit)
 
 controller:
   # Eq. 1: v_s = (0.5*x0 + x)*G_s, v_c = 2.5 V - v_s, i_c = G_a*G_c(s)*v_c.

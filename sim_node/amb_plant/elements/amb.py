@@ -1,9 +1,22 @@
-"""Radial active magnetic bearing: linearised force law and equivalent stiffness (eqs. 1-5).
+"""Radial active magnetic bearing: force laws, coil amplifier and equivalent stiffness (eqs. 1-5).
 
-Per axis, at the AMB plane (eq. 2):  F = k_x x + k_i i_c  with
+Per axis, at the AMB plane, the paper's linearised law (eq. 2):  F = k_x x + k_i i_c  with
 
     k_x = mu0 A N^2 I0^2 / x0^3    (N/m, negative stiffness of the biased magnet)
     k_i = mu0 A N^2 I0   / x0^2    (N/A, current gain)
+
+``amb.force_model: nonlinear`` replaces it by the differential pair it linearises: two opposed
+electromagnets with coil currents I0 + i and I0 - i and air gaps x0 - x and x0 + x,
+
+    F = k [ (I0 + i)^2 / (x0 - x)^2 - (I0 - i)^2 / (x0 + x)^2 ],    k = mu0 A N^2 / 4,
+
+whose derivatives at x = 0, i = 0 are k_x and k_i exactly (dF/dx = 4 k I0^2/x0^3, dF/di =
+4 k I0/x0^2). Each magnet's force is A B^2 / mu0 with the gap flux density B = mu0 N I / (2 g)
+(two gaps in series); with ``saturation_flux_density_T`` B_s > 0 the iron limits it smoothly,
+B -> B_s tanh(B / B_s). A coil current cannot reverse (unidirectional amplifier): I0 +- i >= 0.
+The coils' inductance follows from the same geometry, L(g) = mu0 N^2 A / (2 g), and with
+``amplifier_voltage_limit_V`` the current follows the command at most as fast as
+L di/dt = V_max - R I allows (:class:`CoilAmplifier`).
 
 The controller of eq. 1 closes the loop, i_c = -G_s G_a G_c(s) x (= -8000 x G_c with the paper's
 gains), G_c(s) = Kp + Ki/s + Kd s / (1 + tau_d s). Eq. 4, with the sign chosen so that k > 0 is
@@ -15,28 +28,96 @@ and the dynamic stiffness of eq. 5 is k_d = sqrt(k^2 + (c w)^2).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from amb_params.magnet import current_gain, displacement_stiffness
+
+
+@njit(cache=True, error_model="numpy")
+def pair_force(displacement, control_current, bias_current, air_gap, pair_constant, saturation_flux,
+               flux_per_ampere_turn):
+    """Force (N) of the differential magnet pair on the rotor at ``displacement`` x (m) from centre.
+
+    F = k [(I0 + i)^2 / (x0 - x)^2 - (I0 - i)^2 / (x0 + x)^2] with k = ``pair_constant``
+    (mu0 A N^2 / 4), I0 = ``bias_current``, x0 = ``air_gap``; coil currents clipped at >= 0;
+    ``saturation_flux`` B_s (T) > 0 scales each magnet's force by (B_s tanh(B/B_s) / B)^2 with
+    B = ``flux_per_ampere_turn`` (mu0 N / 2, T m / A) I / g. Gaps are kept >= 1e-3 x0 (the
+    catcher bearings stop the rotor long before).
+    """
+    g_min = 1e-3 * air_gap
+    g_pos = air_gap - displacement
+    g_neg = air_gap + displacement
+    if g_pos < g_min:
+        g_pos = g_min
+    if g_neg < g_min:
+        g_neg = g_min
+    i_pos = bias_current + control_current
+    i_neg = bias_current - control_current
+    if i_pos < 0.0:
+        i_pos = 0.0
+    if i_neg < 0.0:
+        i_neg = 0.0
+    r_pos = i_pos / g_pos
+    r_neg = i_neg / g_neg
+    f_pos = pair_constant * r_pos * r_pos
+    f_neg = pair_constant * r_neg * r_neg
+    if saturation_flux > 0.0:
+        b = flux_per_ampere_turn * r_pos
+        if b > 0.0:
+            q = saturation_flux * math.tanh(b / saturation_flux) / b
+            f_pos *= q * q
+        b = flux_per_ampere_turn * r_neg
+        if b > 0.0:
+            q = saturation_flux * math.tanh(b / saturation_flux) / b
+            f_neg *= q * q
+    return f_pos - f_neg
 
 
 @dataclass(frozen=True)
 class MagneticBearing:
     """One radial AMB axis (SI): ``pole_area`` A (m^2), ``turns`` N, ``mu0`` (H/m),
-    ``air_gap`` x0 (m), ``bias_current`` I0 (A)."""
+    ``air_gap`` x0 (m), ``bias_current`` I0 (A); ``force_model`` linear | nonlinear,
+    ``saturation_flux_density`` B_s (T, 0 = none), ``voltage_limit`` (V, 0 = ideal current source)
+    and ``coil_resistance`` (ohm) of the amplifier and coils."""
 
     pole_area: float
     turns: int
     mu0: float
     air_gap: float
     bias_current: float
+    force_model: str = "linear"
+    saturation_flux_density: float = 0.0
+    voltage_limit: float = 0.0
+    coil_resistance: float = 0.0
 
     @classmethod
     def from_params(cls, params) -> "MagneticBearing":
         a = params.amb
-        return cls(a.pole_area, a.turns, a.mu0, a.air_gap, a.bias_current)
+        return cls(a.pole_area, a.turns, a.mu0, a.air_gap, a.bias_current, a.force_model,
+                   a.saturation_flux_density, a.amplifier_voltage_limit, a.coil_resistance)
+
+    @property
+    def pair_constant(self) -> float:
+        """k = mu0 A N^2 / 4 (N m^2 / A^2) of the differential pair."""
+        return self.mu0 * self.pole_area * self.turns ** 2 / 4.0
+
+    @property
+    def flux_per_ampere_turn(self) -> float:
+        """mu0 N / 2 (T m / A): B = this x I / g in a magnet with two gaps g in series."""
+        return self.mu0 * self.turns / 2.0
+
+    def inductance(self, gap: float) -> float:
+        """Coil inductance L = mu0 N^2 A / (2 g) (H) of one magnet at air gap g (m)."""
+        return self.mu0 * self.turns ** 2 * self.pole_area / (2.0 * gap)
+
+    def nonlinear_force(self, displacement, control_current) -> float:
+        """The differential pair's force (N), :func:`pair_force`, whatever ``force_model`` says."""
+        return pair_force(float(displacement), float(control_current), self.bias_current, self.air_gap,
+                          self.pair_constant, self.saturation_flux_density, self.flux_per_ampere_turn)
 
     @property
     def k_x(self) -> float:
@@ -54,8 +135,68 @@ class MagneticBearing:
         return self.mu0 * self.turns * self.bias_current / (2.0 * self.air_gap)
 
     def force(self, displacement: float, control_current: float) -> float:
-        """F = k_x x + k_i i_c (N) at the AMB plane, eq. 2 (destabilising for i_c = 0)."""
+        """Force at the AMB plane (N): eq. 2, F = k_x x + k_i i_c, or the pair's with force_model nonlinear."""
+        if self.force_model == "nonlinear":
+            return self.nonlinear_force(displacement, control_current)
         return self.k_x * displacement + self.k_i * control_current
+
+
+class CoilAmplifier:
+    """The current the coils carry when the amplifier's voltage is limited (four axes).
+
+    Each sample the commanded control current i_cmd is held for ``sample_time`` Ts. An ideal
+    current amplifier (``voltage_limit`` 0) delivers it at once. With V_max > 0 the coil currents
+    I0 +- i move at most at the rate the supply allows, |dI/dt| <= (V_max - R I) / L(g), L(g) from
+    the geometry at the magnet's present gap g = x0 -+ x (the stiffer of the two coils of an
+    axis sets the pace; the back-EMF of the moving rotor is neglected): the current ramps toward
+    i_cmd and the plant holds the ramp's mean over the sample (the same impulse to first order in
+    the step), the ramp's end is where the next sample starts.
+    """
+
+    def __init__(self, magnet: MagneticBearing, sample_time: float):
+        self.magnet = magnet
+        self.sample_time = float(sample_time)
+        self.current = np.zeros(4)          # coil control currents i at the sample instant (A)
+        self.active = magnet.voltage_limit > 0.0
+
+    def reset(self, current) -> None:
+        self.current = np.array(current, dtype=float)
+
+    def drive(self, command, magnet_displacement) -> np.ndarray:
+        """Currents to hold over the next sample for commands ``command`` (A) at gaps from
+        ``magnet_displacement`` (m at the AMB planes, x1 y1 x2 y2)."""
+        command = np.asarray(command, dtype=float)
+        if not self.active:
+            self.current = command.copy()
+            return command
+        m = self.magnet
+        ts = self.sample_time
+        held = np.empty(4)
+        for j in range(4):
+            i0 = self.current[j]
+            x = float(magnet_displacement[j])
+            step = command[j] - i0
+            # the coil whose current rises needs V_max - R I of headroom; the falling one is driven
+            # down by -V_max - R I: the slower of the two sets the rate
+            up, down = (m.bias_current + i0, m.bias_current - i0) if step > 0 else (m.bias_current - i0,
+                                                                                     m.bias_current + i0)
+            g_up = m.air_gap - x if step > 0 else m.air_gap + x
+            g_down = m.air_gap + x if step > 0 else m.air_gap - x
+            rate_up = max(m.voltage_limit - m.coil_resistance * up, 0.0) / m.inductance(max(g_up, 1e-3 * m.air_gap))
+            rate_down = (m.voltage_limit + m.coil_resistance * max(down, 0.0)) / m.inductance(
+                max(g_down, 1e-3 * m.air_gap))
+            rate = min(rate_up, rate_down)
+            reach = abs(step)
+            if rate * ts >= reach:
+                tau = reach / rate if rate > 0 else 0.0       # time to reach the command
+                end = command[j]
+                mean = end - step * tau / (2.0 * ts)
+            else:
+                end = i0 + math.copysign(rate * ts, step)
+                mean = 0.5 * (i0 + end)
+            self.current[j] = end
+            held[j] = mean
+        return held
 
 
 def pid_frequency_response(controller, omega):

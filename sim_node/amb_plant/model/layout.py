@@ -35,10 +35,13 @@ def cb_index(cb: int, offset: int) -> int:
 
 
 # ---- inputs u (zero-order hold over an advance) -------------------------------------------
-# control currents i_c of the four AMB axes x1, y1, x2, y2 (A), then their power switches zeta
+# control currents i_c of the four AMB axes x1, y1, x2, y2 (A), then their power switches zeta,
+# then the disturbance forces F_d at the AMB planes (N, x1 y1 x2 y2; the excitation's injection
+# point at the plant input, ISO 14839-3; zero unless an excitation drives them)
 U_CURRENT = 0
 U_ZETA = 4
-N_INPUT = 8
+U_FORCE = 8
+N_INPUT = 12
 
 # ---- contact modes (one per catcher bearing) ----------------------------------------------
 MODE_FREE = 0          # no rotor-inner race contact
@@ -51,6 +54,9 @@ _P_NAMES = (
     "rotor_mass", "rotor_transverse_moi", "rotor_polar_moi", "unbalance_eccentricity",
     "journal_radius", "amb_offset", "cb_offset", "gravity_x", "gravity_y",
     "amb_k_x", "amb_k_i",
+    # magnet force law: 0 linear (eq. 2), 1 the differential pair (amb_plant.elements.amb)
+    "amb_nonlinear", "amb_pair_constant", "amb_bias_current", "amb_air_gap", "amb_saturation_flux",
+    "amb_flux_per_ampere_turn",
     "contact_stiffness", "contact_damping_factor", "bore_radius", "radial_clearance",
     "mu_dynamic", "mu_static", "stick_relaxation_time",
     "inner_race_mass", "inner_race_moi", "mid_race_mass", "mid_race_moi",

@@ -72,6 +72,12 @@ def pack_parameters(params, catcher: str) -> np.ndarray:
     put("gravity_y", params.gravity.gy)
     put("amb_k_x", magnet.k_x)
     put("amb_k_i", magnet.k_i)
+    put("amb_nonlinear", 1.0 if magnet.force_model == "nonlinear" else 0.0)
+    put("amb_pair_constant", magnet.pair_constant)
+    put("amb_bias_current", magnet.bias_current)
+    put("amb_air_gap", magnet.air_gap)
+    put("amb_saturation_flux", magnet.saturation_flux_density)
+    put("amb_flux_per_ampere_turn", magnet.flux_per_ampere_turn)
     put("contact_stiffness", c.stiffness)
     put("contact_damping_factor", c.damping_factor)
     put("bore_radius", c.bore_radius)
@@ -208,11 +214,23 @@ class Plant:
             raise ValueError("control_current and energised must have 4 entries (x1, y1, x2, y2)")
         if not (np.all(np.isfinite(cur)) and np.all(np.isfinite(zeta))):
             raise ValueError("control_current and energised must be finite")
-        if np.array_equal(cur, self.u[:4]) and np.array_equal(zeta, self.u[4:]):
+        held_i = self.u[L.U_CURRENT:L.U_CURRENT + 4]
+        held_zeta = self.u[L.U_ZETA:L.U_ZETA + 4]
+        if np.array_equal(cur, held_i) and np.array_equal(zeta, held_zeta):
             return
-        self.u[:4] = cur
-        self.u[4:] = zeta
+        held_i[:] = cur
+        held_zeta[:] = zeta
         self._fsal = False
+
+    def set_disturbance_force(self, force) -> None:
+        """Hold disturbance forces F_d (N, x1 y1 x2 y2) at the AMB planes (an excitation's input)."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (4,) or not np.all(np.isfinite(f)):
+            raise ValueError("disturbance force must have 4 finite entries (x1, y1, x2, y2)")
+        held = self.u[L.U_FORCE:L.U_FORCE + 4]
+        if not np.array_equal(f, held):
+            held[:] = f
+            self._fsal = False
 
     def set_spin_speed(self, omega: float) -> None:
         self.y[L.SPIN_SPEED] = omega
@@ -339,6 +357,13 @@ class Plant:
         """Rotor centre (m) at axial position z: x + z theta_y, y - z theta_x."""
         y = self.y
         return y[L.X] + z * y[L.TILT_Y], y[L.Y] - z * y[L.TILT_X]
+
+    def amb_displacements(self) -> np.ndarray:
+        """Rotor displacement at the AMB planes z = -l_a, +l_a: (x1, y1, x2, y2) (m)."""
+        la = self.params.rotor.amb_offset
+        x1, y1 = self.journal_position(-la)
+        x2, y2 = self.journal_position(la)
+        return np.array([x1, y1, x2, y2])
 
     def sensor_displacements(self) -> np.ndarray:
         """Rotor displacement at the probe planes z = -l_s, +l_s: (x1, y1, x2, y2) (m)."""

@@ -9,7 +9,9 @@ Physics, per the paper and ``MODEL.md``:
   y(z) = y - z theta_x; moments of a force at z: M_x = -z F_y, M_y = z F_x;
 * spin: J_z domega/dt = -R_r (F_t1 + F_t2) (eq. 10, sign so that friction decelerates);
 * unbalance m_r e_r (w^2 cos th + dw/dt sin th, w^2 sin th - dw/dt cos th), gravity -m_r g;
-* AMB per axis at z = -+l_a: zeta (k_x x_a + k_i i_c) (eqs. 2, 6), zeta = 0 after the cut;
+* AMB per axis at z = -+l_a: zeta (k_x x_a + k_i i_c) (eqs. 2, 6), zeta = 0 after the cut, or
+  zeta times the differential pair's force (``amb.force_model: nonlinear``); plus the disturbance
+  force F_d of an excitation (input ``U_FORCE``);
 * rotor - inner race contact, eq. 11, normal along journal minus race centre (eqs. 12-13);
   friction mu_d F_n against the slip velocity (eq. 14), or in stick (eq. 15) the force that
   keeps the slip velocity constant, solved jointly for both bearings with the rotor and race
@@ -29,6 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..elements.amb import pair_force
 from ..elements.laws import ball_load, cage_speeds, contact_normal_force, palmgren_torque
 from . import layout as L
 from .layout import MAX_BALLS
@@ -120,16 +123,30 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
     my = 0.0
     spin_torque = 0.0
 
-    # AMB, eq. 2 per axis; station 1 at z = -l_a, station 2 at z = +l_a
+    # AMB per axis; station 1 at z = -l_a, station 2 at z = +l_a: eq. 2 (linear, the paper's), or
+    # the differential pair of electromagnets (amb.force_model: nonlinear); then the disturbance
+    # force F_d of an excitation at the same plane (zero unless one runs)
     la = p[L.P_AMB_OFFSET]
+    nonlinear = p[L.P_AMB_NONLINEAR] > 0.5
     for s in range(2):
         z = -la if s == 0 else la
         xa = y[L.X] + z * y[L.TILT_Y]
         ya = y[L.Y] - z * y[L.TILT_X]
-        fax = u[L.U_ZETA + 2 * s] * (p[L.P_AMB_K_X] * xa + p[L.P_AMB_K_I] * u[L.U_CURRENT + 2 * s])
-        fay = u[L.U_ZETA + 2 * s + 1] * (p[L.P_AMB_K_X] * ya + p[L.P_AMB_K_I] * u[L.U_CURRENT + 2 * s + 1])
+        if nonlinear:
+            fax = u[L.U_ZETA + 2 * s] * pair_force(xa, u[L.U_CURRENT + 2 * s], p[L.P_AMB_BIAS_CURRENT],
+                                                   p[L.P_AMB_AIR_GAP], p[L.P_AMB_PAIR_CONSTANT],
+                                                   p[L.P_AMB_SATURATION_FLUX], p[L.P_AMB_FLUX_PER_AMPERE_TURN])
+            fay = u[L.U_ZETA + 2 * s + 1] * pair_force(ya, u[L.U_CURRENT + 2 * s + 1], p[L.P_AMB_BIAS_CURRENT],
+                                                       p[L.P_AMB_AIR_GAP], p[L.P_AMB_PAIR_CONSTANT],
+                                                       p[L.P_AMB_SATURATION_FLUX],
+                                                       p[L.P_AMB_FLUX_PER_AMPERE_TURN])
+        else:
+            fax = u[L.U_ZETA + 2 * s] * (p[L.P_AMB_K_X] * xa + p[L.P_AMB_K_I] * u[L.U_CURRENT + 2 * s])
+            fay = u[L.U_ZETA + 2 * s + 1] * (p[L.P_AMB_K_X] * ya + p[L.P_AMB_K_I] * u[L.U_CURRENT + 2 * s + 1])
         aux[L.AUX_AMB_FORCE + 2 * s] = fax
         aux[L.AUX_AMB_FORCE + 2 * s + 1] = fay
+        fax += u[L.U_FORCE + 2 * s]
+        fay += u[L.U_FORCE + 2 * s + 1]
         fx += fax
         fy += fay
         mx += -z * fay
