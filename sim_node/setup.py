@@ -14,7 +14,7 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.xml")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "PyYAML", "tqdm"],
+    install_requires=["setuptools", "numpy", "numba", "PyYAML", "tqdm", "scipy", "matplotlib"],
     zip_safe=False,
     maintainer="AMB bench developers",
     maintainer_email="bench@example.invalid",

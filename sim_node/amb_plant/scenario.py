@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
+from amb_control.lti import LtiController
+
+from .elements.amb import CoilAmplifier, MagneticBearing
 
 from .model import layout as L
 from .model.plant import Plant, Recorder
@@ -22,28 +25,57 @@ from .truth import truth_rows
 
 
 class EmbeddedController:
-    """Probe -> PID -> amplifier -> relay, sample by sample, in the plant's process."""
+    """Probe -> control law -> amplifier -> relay, sample by sample, in the plant's process.
 
-    def __init__(self, params, sample_rate=None, immediate_cut=False, delay_samples=0, seed=0):
+    The law is the paper's PID, or with ``design`` a controller from a file (``amb_control.lti``);
+    the coils follow the command through :class:`~amb_plant.elements.amb.CoilAmplifier` (at once
+    unless ``amb.amplifier_voltage_limit_V`` is set). :meth:`step` takes the excitation's
+    injections (volts added to the probe signals, forces at the AMB planes).
+    """
+
+    def __init__(self, params, sample_rate=None, immediate_cut=False, delay_samples=0, seed=0, design=None):
         self.gains = PidGains.from_params(params, sample_rate)
         self.sample_time = self.gains.sample_time
-        self.pid = DiscretePid(self.gains)
+        self.design = design
+        if design is None:
+            self.law = DiscretePid(self.gains)
+        else:
+            self.law = LtiController(design, self.gains.setpoint, self.gains.current_limit)
         self.relay = PowerRelay((params.gravity.gx, params.gravity.gy), immediate=immediate_cut)
         self.probes = EddyCurrentProbes.from_params(params, self.sample_time, np.random.default_rng(seed))
+        self.amplifier = CoilAmplifier(MagneticBearing.from_params(params), self.sample_time)
         self.delay_samples = int(delay_samples)
         self._pending: list[np.ndarray] = []
-        self.pid.reset(static_control_current(params))
+        self.static_current = static_control_current(params)
+        self.law.reset(self.static_current)
+        self.amplifier.reset(self.static_current)
 
-    def step(self, plant: Plant) -> None:
-        """Read the probes at plant.t, compute the command and hold it for one sample."""
+    @property
+    def pid(self):
+        """The control law (named for the days when it was always the PID)."""
+        return self.law
+
+    def step(self, plant: Plant, probe_injection=None, force_injection=None):
+        """Read the probes at plant.t, compute the command and hold it for one sample.
+
+        ``probe_injection`` (V, 4 axes) is added to the probe volts before the law sees them,
+        ``force_injection`` (N, 4 axes) held at the AMB planes; returns the volts the law saw.
+        """
         disp = plant.sensor_displacements()
         volts = self.probes.sample(disp)
-        current = self.pid.update(volts)
+        if probe_injection is not None:
+            volts = volts + probe_injection
+        if force_injection is not None:
+            plant.set_disturbance_force(force_injection)
+        current = self.law.update(volts)
         self.relay.observe(plant.t, disp)
         if self.delay_samples:
             self._pending.append(current)
             current = self._pending.pop(0) if len(self._pending) > self.delay_samples else np.zeros(4)
+        if self.amplifier.active:
+            current = self.amplifier.drive(current, plant.amb_displacements())
         plant.set_input(current, self.relay.zeta)
+        return volts
 
 
 @dataclass
@@ -76,14 +108,16 @@ def levitate(plant: Plant, controller: EmbeddedController, duration: float, reco
 
 
 def prepare_levitated(params, catcher="ddcb", seed=0, rtol=None, method=None, sample_rate=None,
-                      immediate_cut=False):
-    """A plant spinning at the paper's speed, centred, with a controller holding its weight."""
+                      immediate_cut=False, design=None):
+    """A plant spinning at the paper's speed, centred, with a controller holding its weight
+    (the paper's PID, or the controller file ``design``)."""
     plant = Plant(params, catcher, seed=seed, rtol=rtol, method=method)
     plant.set_spin_speed(params.rotor.spin_speed)
     rng = np.random.default_rng(None if seed is None else seed + 1_000_003)
     # the drop phase is left open by the paper: start the rotor at a random angle
     plant.y[L.SPIN_ANGLE] = rng.uniform(0.0, 2 * math.pi)
-    controller = EmbeddedController(params, sample_rate=sample_rate, immediate_cut=immediate_cut, seed=seed)
+    controller = EmbeddedController(params, sample_rate=sample_rate, immediate_cut=immediate_cut, seed=seed,
+                                    design=design)
     return plant, controller
 
 

@@ -1,0 +1,528 @@
+"""Controller qualification in-process (embedded placement): ISO 14839-3 sensitivity, ISO 14839-2
+orbit, lift-off and restore.
+
+    result = qualify(load_parameters(), design=None)        # the paper's PID
+    result.sensitivity["x1"].peak, result.zone
+
+**Sensitivity (ISO 14839-3).** Per axis (x1, y1, x2, y2, the other three loops closed) a
+multisine E is added to the probe volts before the controller (the ``probe`` injection point of
+:mod:`amb_plant.excitation`). With V' the signal after the injection point (what the controller
+sees) and V the probe signal before it (V' = V + E):
+
+    G_s = V'/E,    G_o = -V/V' (open loop),    G_c = -V/E = 1 - G_s (closed loop),
+
+estimated per excited line from the DFT of the period-averaged steady response (the multisine is
+periodic, so each line is measured at its own bin without leakage; with one deterministic
+excitation this is the H1 estimate). Lines: the multiples of the resolution (default 10 Hz) from
+``f_min_hz`` (10 Hz) to ``f_max_hz`` (5 kHz); the running speed and its harmonics are left out --
+the resolution is chosen to divide the running speed, so each harmonic sits on a bin of its own
+that is neither excited nor used, and the unbalance response (periodic with the same period)
+cannot leak into the measured lines. Peak |G_s| over the lines and the zone: A < 3 (9.5 dB),
+B < 4 (12 dB), C < 5 (14 dB), D above.
+
+**Amplitude rule.** The excitation's peak E is chosen so that the rotor stays in zone A of ISO
+14839-2 (orbit radius at the probe planes <= 0.3 c_min): predicted excursion = levitated orbit +
+6 E / G_probe (|G_c| <= 1 + |G_s| <= 6 for any loop up to the C/D limit), see
+:func:`amb_plant.excitation.check_amplitude`. A larger request is reduced to that with a
+message; one that could reach the catcher bearings is refused. While measuring, a channel is
+stopped and graded D (unstable) when the orbit passes 0.5 c_min or a journal touches a catcher
+bearing: the loop never hangs on an unstable controller.
+
+**Orbit (ISO 14839-2).** The levitated orbit at running speed before any excitation: largest
+radius at the probe planes over ``orbit_s``; zones A <= 0.3, B <= 0.4, C <= 0.5 c_min, D above,
+c_min the catcher bearings' radial clearance (the smallest clearance of the rotor).
+
+**Lift-off and restore.** Lift-off: the rotor at rest (speed ``liftoff_speed_hz``, default 0)
+resting on both catcher bearings, power off; power on with the law pre-loaded (as ``restore``
+does): time to lift off (both journals free from then on) and to settle (probe-plane radius within
+0.1 c_min of its final value from then on), or "did not lift off" with the reason. Restore: the
+levitated rotor at running speed, power cut for ``restore_after_s``, then restored.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .excitation import AXES, ExcitationError, check_amplitude, parse_request
+from .model import layout as L
+from .model.plant import PlantError
+from .scenario import EmbeddedController, prepare_levitated
+
+#: ISO 14839-3 zone limits of the peak sensitivity |G_s| (A below 3, B below 4, C below 5, else D)
+SENSITIVITY_ZONES = (("A", 3.0), ("B", 4.0), ("C", 5.0))
+#: ISO 14839-2 zone limits of the displacement, as a share of the minimum clearance
+ORBIT_ZONES = (("A", 0.3), ("B", 0.4), ("C", 0.5))
+#: a channel's measurement stops when the probe-plane orbit passes this share of c_min (zone D)
+GUARD_FRACTION = 0.5
+#: lift-off: settled when the probe-plane radius stays within this share of c_min of its final value
+SETTLE_FRACTION = 0.1
+#: the magnet model the report compares with the paper's linear one (named assumptions, README):
+#: the differential pair, iron saturating at 1.2 T, a 48 V amplifier on coils of 1 ohm
+NONLINEAR_VARIANT = {"amb.force_model": "nonlinear", "amb.saturation_flux_density_T": 1.2,
+                     "amb.amplifier_voltage_limit_V": 48.0, "amb.coil_resistance_ohm": 1.0}
+
+
+def sensitivity_zone(peak: float) -> str:
+    """ISO 14839-3 zone of a peak |G_s| (inf / nan: D)."""
+    for zone, limit in SENSITIVITY_ZONES:
+        if peak < limit:
+            return zone
+    return "D"
+
+
+def orbit_zone(radius: float, clearance: float) -> str:
+    """ISO 14839-2 zone of a displacement (m) against the minimum clearance (m)."""
+    for zone, share in ORBIT_ZONES:
+        if radius <= share * clearance:
+            return zone
+    return "D"
+
+
+@dataclass
+class QualifyOptions:
+    """What :func:`qualify` measures (defaults: the full ISO sweep of the issue)."""
+
+    channels: tuple = AXES
+    f_min_hz: float = 10.0
+    f_max_hz: float = 5000.0
+    resolution_hz: float = 10.0
+    amplitude_V: float | None = None          # excitation peak; None = the amplitude rule's maximum
+    settle_periods: int = 1
+    periods: int = 2
+    catcher: str = "ddcb"
+    seed: int = 0
+    levitate_s: float = 0.05                  # settling of the unbalance whirl before measuring
+    orbit_s: float = 0.02                     # ISO 14839-2 orbit window (4 revolutions at 200 Hz)
+    liftoff: bool = True
+    liftoff_speed_hz: float = 0.0
+    rest_s: float = 0.01                      # power off on the catcher bearings before lift-off
+    liftoff_s: float = 0.08
+    restore: bool = True
+    restore_after_s: float = 0.01
+    restore_s: float = 0.08
+    compare_magnet: bool = True               # lift-off and restore with NONLINEAR_VARIANT too
+
+    def validated(self, sample_time: float) -> "QualifyOptions":
+        for axis in self.channels:
+            if axis not in AXES:
+                raise ExcitationError(f"excitation: entry 'channels' = {axis!r} is not accepted: choose from "
+                                      f"x1, y1, x2, y2")
+        for name in ("levitate_s", "orbit_s", "rest_s", "liftoff_s", "restore_after_s", "restore_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 10.0):
+                raise ExcitationError(f"qualify: option {name} = {v!r} is out of range: accepted [0, 10] s")
+        if not (isinstance(self.periods, int) and 1 <= self.periods <= 100):
+            raise ExcitationError(f"qualify: option periods = {self.periods!r} is out of range: accepted 1..100")
+        if not (isinstance(self.settle_periods, int) and 0 <= self.settle_periods <= 100):
+            raise ExcitationError(f"qualify: option settle_periods = {self.settle_periods!r} is out of range: "
+                                  f"accepted 0..100")
+        return self
+
+
+@dataclass
+class ChannelResult:
+    """G_s of one axis on the excited lines, its peak and zone; ``stable`` False: measurement stopped."""
+
+    channel: str
+    f_hz: np.ndarray
+    g_s: np.ndarray            # complex, V'/E
+    g_o: np.ndarray            # complex, -V/V'
+    amplitude_V: float
+    stable: bool = True
+    reason: str = ""
+    max_radius_m: float = 0.0
+    repeatability: float = 0.0   # largest relative change of a line between the measured periods
+    note: str = ""
+
+    @property
+    def g_c(self):
+        return 1.0 - self.g_s
+
+    @property
+    def peak(self) -> float:
+        if not self.stable or self.g_s.size == 0:
+            return math.inf
+        return float(np.max(np.abs(self.g_s)))
+
+    @property
+    def peak_hz(self) -> float | None:
+        if not self.stable or self.g_s.size == 0:
+            return None
+        return float(self.f_hz[int(np.argmax(np.abs(self.g_s)))])
+
+    @property
+    def zone(self) -> str:
+        return sensitivity_zone(self.peak) if self.stable else "D"
+
+    def as_json(self) -> dict:
+        stable = self.stable and self.g_s.size > 0
+        peak = self.peak if stable else None
+        return {"peak": peak, "peak_db": 20.0 * math.log10(peak) if stable else None,
+                "peak_hz": self.peak_hz if stable else None, "zone": self.zone, "stable": stable,
+                "reason": self.reason, "excitation_peak_V": self.amplitude_V,
+                "max_orbit_radius_m": self.max_radius_m, "repeatability": self.repeatability,
+                "lines": int(self.f_hz.size)}
+
+
+@dataclass
+class Transient:
+    """Lift-off or restore: time histories after power-on and what they mean."""
+
+    kind: str                  # liftoff | restore
+    model: str                 # linear | nonlinear (the magnet)
+    t: np.ndarray              # s after power on
+    radius_m: np.ndarray       # largest probe-plane radius
+    current_A: np.ndarray      # largest |i_c| held
+    contact: np.ndarray        # journals in contact (0, 1, 2)
+    lifted: bool
+    t_liftoff_s: float | None
+    t_settle_s: float | None
+    reason: str = ""
+
+    def as_json(self) -> dict:
+        return {"model": self.model, "lifted_off": self.lifted, "t_liftoff_s": self.t_liftoff_s,
+                "t_settle_s": self.t_settle_s, "reason": self.reason,
+                "final_radius_m": float(self.radius_m[-1]) if self.radius_m.size else None,
+                "peak_current_A": float(np.max(self.current_A)) if self.current_A.size else None}
+
+
+@dataclass
+class QualifyResult:
+    controller: str
+    params: object = field(repr=False)
+    options: QualifyOptions = field(repr=False)
+    clearance_m: float = 0.0
+    sensitivity: dict = field(default_factory=dict)        # axis -> ChannelResult
+    orbit: dict = field(default_factory=dict)
+    orbit_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)), repr=False)
+    transients: list = field(default_factory=list)
+    stability: str = ""
+    notes: list = field(default_factory=list)
+    wall_s: float = 0.0
+    samples: int = 0
+
+    @property
+    def zone(self) -> str:
+        zones = [r.zone for r in self.sensitivity.values()]
+        return max(zones) if zones else "D"
+
+    def as_json(self) -> dict:
+        out = {"controller": self.controller, "controller_stability": self.stability,
+               "sensitivity": {a: r.as_json() for a, r in self.sensitivity.items()},
+               "zone": self.zone, "orbit": self.orbit}
+        for tr in self.transients:
+            out.setdefault(tr.kind, {})[tr.model] = tr.as_json()
+        out["response"] = {a: {"f_hz": r.f_hz.tolist(), "gs_abs": np.abs(r.g_s).tolist(),
+                               "gs_deg": np.degrees(np.angle(r.g_s)).tolist()}
+                           for a, r in self.sensitivity.items()}
+        out["notes"] = list(self.notes)
+        out["clearance_m"] = self.clearance_m
+        out["wall_s"] = self.wall_s
+        out["samples"] = self.samples
+        return out
+
+
+# ---- the loop ---------------------------------------------------------------------------------------
+class _Stopped(Exception):
+    def __init__(self, reason, j):
+        super().__init__(reason)
+        self.reason = reason
+        self.j = j
+
+
+def probe_radius(volts, params) -> float:
+    """Largest orbit radius (m) of the two probe planes from probe volts (eq. 1 inverted)."""
+    g = params.probe.sensitivity
+    off = 0.5 * params.amb.air_gap
+    d = np.asarray(volts) / g - off
+    return max(math.hypot(d[0], d[1]), math.hypot(d[2], d[3]))
+
+
+def run_loop(plant, ctrl: EmbeddedController, n: int, probe=None, guard_m=None, progress=None):
+    """n control samples of the embedded loop with ``probe`` (n x 4 V, optional) injected.
+
+    Returns (seen, before): the volts the law saw and the probe volts before the injection point
+    (n x 4 each). Raises :class:`_Stopped` when a journal touches a catcher bearing or the
+    probe-plane radius passes ``guard_m``.
+    """
+    ts = ctrl.sample_time
+    k0 = int(round(plant.t / ts))
+    seen = np.empty((n, 4))
+    g = plant.params.probe.sensitivity
+    off = 0.5 * plant.params.amb.air_gap
+    guard2 = math.inf if guard_m is None else guard_m * guard_m
+    mode = plant.mode
+    for j in range(n):
+        v = ctrl.step(plant, None if probe is None else probe[j])
+        seen[j] = v
+        try:
+            plant.advance((k0 + j + 1) * ts)
+        except PlantError as exc:
+            raise _Stopped(f"integrator stopped: {exc}", j) from None
+        if mode[0] or mode[1]:
+            raise _Stopped(f"a journal touched the {('left', 'right')[0 if mode[0] else 1]} catcher bearing "
+                           f"at t = {plant.t:.4f} s (rotor caught)", j)
+        b = v if probe is None else v - probe[j]
+        x1, y1, x2, y2 = b[0] / g - off, b[1] / g - off, b[2] / g - off, b[3] / g - off
+        if x1 * x1 + y1 * y1 > guard2 or x2 * x2 + y2 * y2 > guard2:
+            raise _Stopped(f"orbit radius passed {GUARD_FRACTION:g} x clearance ({guard_m * 1e6:.0f} um) at "
+                           f"t = {plant.t:.4f} s", j)
+        if progress is not None and j % 2000 == 0:
+            progress(2000 if j else 0)
+    before = seen if probe is None else seen - probe
+    return seen, before
+
+
+def estimate_lines(excitation, injected, seen, settle_periods, periods):
+    """(f, G_s, G_o, repeatability) on the multisine's lines from the period-averaged DFT."""
+    n = excitation.period
+    bins = excitation.line_bins
+    start = settle_periods * n
+    e = injected[start:start + periods * n].reshape(periods, n)
+    y = seen[start:start + periods * n].reshape(periods, n)
+    E = np.fft.rfft(e, axis=1)[:, bins]
+    Y = np.fft.rfft(y, axis=1)[:, bins]
+    V = Y - E
+    gs_p = Y / E
+    gs = Y.mean(axis=0) / E.mean(axis=0)
+    go = -V.mean(axis=0) / Y.mean(axis=0)
+    rep = float(np.max(np.abs(gs_p - gs) / np.abs(gs))) if periods > 1 else 0.0
+    return excitation.lines_hz.copy(), gs, go, rep
+
+
+def _snapshot(plant, ctrl):
+    """Independent copies of a plant and its controller (the parameters, read-only, are shared)."""
+    memo = {id(plant.params): plant.params}
+    return copy.deepcopy(plant, memo), copy.deepcopy(ctrl, memo)
+
+
+def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amplitude: float, avoid_hz: float,
+                    progress=None) -> ChannelResult:
+    """G_s of one axis (the others closed) with a multisine at its probe injection point."""
+    ts = ctrl.sample_time
+    resolution = options.resolution_hz
+    if avoid_hz > 0:
+        resolution = avoid_hz / max(1, round(avoid_hz / resolution))
+    ex = parse_request({"signal": "multisine", "point": "probe", "channel": axis, "amplitude": amplitude,
+                        "f_min_hz": options.f_min_hz, "f_max_hz": options.f_max_hz, "resolution_hz": resolution,
+                        "avoid_hz": avoid_hz, "periods": options.settle_periods + options.periods}, ts)
+    n = ex.length
+    inj = np.zeros((n, 4))
+    inj[:, ex.axis] = ex.samples(n)
+    guard = GUARD_FRACTION * params.radial_clearance
+    try:
+        seen, before = run_loop(plant, ctrl, n, inj, guard, progress)
+    except _Stopped as stop:
+        return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude, stable=False,
+                             reason=f"unstable during the {axis} measurement: {stop.reason}", max_radius_m=guard)
+    f, gs, go, rep = estimate_lines(ex, inj[:, ex.axis], seen[:, ex.axis], options.settle_periods, options.periods)
+    g = params.probe.sensitivity
+    d = before / g - 0.5 * params.amb.air_gap
+    radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
+    return ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep)
+
+
+# ---- lift-off and restore ---------------------------------------------------------------------
+def _transient(plant, ctrl, params, duration, kind, model, progress=None) -> Transient:
+    """Power on (law pre-loaded) and follow the rotor for ``duration`` s."""
+    ts = ctrl.sample_time
+    n = int(round(duration / ts))
+    k0 = int(round(plant.t / ts))
+    ctrl.relay.restore()
+    ctrl.law.reset(ctrl.static_current)
+    ctrl.amplifier.reset(np.zeros(4))          # the coils carry the bias only when the power returns
+    radius = np.empty(n)
+    current = np.empty(n)
+    contact = np.empty(n)
+    reason = ""
+    m = n
+    limit = ctrl.gains.current_limit
+    for j in range(n):
+        v = ctrl.step(plant)
+        radius[j] = probe_radius(v, params)
+        current[j] = float(np.max(np.abs(plant.u[L.U_CURRENT:L.U_CURRENT + 4])))
+        try:
+            plant.advance((k0 + j + 1) * ts)
+        except PlantError as exc:
+            reason = f"integrator stopped: {exc}"
+            m = j + 1
+            break
+        contact[j] = (plant.mode[0] != 0) + (plant.mode[1] != 0)
+        if progress is not None and j % 2000 == 0:
+            progress(2000 if j else 0)
+    t = ts * np.arange(m)
+    radius, current, contact = radius[:m], current[:m], contact[:m]
+    c = params.radial_clearance
+    touching = np.flatnonzero(contact > 0)
+    lifted = m > 0 and contact[-1] == 0 and radius[-1] < GUARD_FRACTION * c
+    t_lift = t_settle = None
+    if lifted:
+        t_lift = float(t[touching[-1] + 1]) if touching.size else 0.0
+        tail = max(1, int(round(0.01 / ts)))
+        final = float(np.mean(radius[-tail:]))
+        outside = np.flatnonzero(np.abs(radius - final) > SETTLE_FRACTION * c)
+        t_settle = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < m else (
+            0.0 if not outside.size else None)
+        if t_settle is None:
+            lifted, reason = False, "still moving at the end of the test"
+    if not lifted and not reason:
+        sat = float(np.mean(current >= limit * (1 - 1e-9)))
+        if contact[-1] > 0:
+            reason = (f"after {m * ts:.3f} s a journal still touches a catcher bearing; |i_c| was at the "
+                      f"{limit:g} A limit {100 * sat:.0f} % of the time")
+            if touching.size and np.any(contact[:touching[-1]] == 0):
+                reason += " (it lifted off and fell back: the loop does not hold the rotor)"
+        else:
+            reason = (f"the orbit radius ends at {radius[-1] * 1e6:.0f} um (> {GUARD_FRACTION:g} x clearance): "
+                      f"the loop does not settle")
+    return Transient(kind, model, t, radius, current, contact, lifted, t_lift, t_settle, reason)
+
+
+def liftoff_test(params, design, options: QualifyOptions, model="linear", progress=None) -> Transient:
+    """Rotor at rest on both catcher bearings, power off; power on and follow the lift-off."""
+    plant, ctrl = prepare_levitated(params, options.catcher, options.seed, design=design)
+    plant.set_spin_speed(2 * math.pi * options.liftoff_speed_hz)
+    gx, gy = params.gravity.gx, params.gravity.gy
+    g = math.hypot(gx, gy)
+    down = (-gx / g, -gy / g) if g > 0 else (-1.0, 0.0)
+    c = params.radial_clearance
+    plant.y[L.X] = down[0] * c
+    plant.y[L.Y] = down[1] * c
+    plant.set_state(plant.y)
+    ctrl.relay.request_cut(immediate=True)
+    ts = ctrl.sample_time
+    n_rest = int(round(options.rest_s / ts))
+    k0 = int(round(plant.t / ts))
+    for j in range(n_rest):
+        ctrl.step(plant)
+        plant.advance((k0 + j + 1) * ts)
+        if progress is not None and j % 2000 == 0:
+            progress(2000 if j else 0)
+    return _transient(plant, ctrl, params, options.liftoff_s, "liftoff", model, progress)
+
+
+def restore_test(plant, ctrl, params, options: QualifyOptions, model="linear", progress=None) -> Transient:
+    """From a levitated state at speed: power cut for ``restore_after_s``, then restored."""
+    ctrl.relay.request_cut(immediate=True)
+    ts = ctrl.sample_time
+    n_off = int(round(options.restore_after_s / ts))
+    k0 = int(round(plant.t / ts))
+    for j in range(n_off + 1):
+        ctrl.step(plant)
+        plant.advance((k0 + j + 1) * ts)
+        if progress is not None and j % 2000 == 0:
+            progress(2000 if j else 0)
+    return _transient(plant, ctrl, params, options.restore_s, "restore", model, progress)
+
+
+# ---- the whole qualification ------------------------------------------------------------------
+def total_samples(options: QualifyOptions, sample_time: float) -> int:
+    """Control samples :func:`qualify` runs (for progress bars)."""
+    per = (options.settle_periods + options.periods) / options.resolution_hz
+    total = options.levitate_s + options.orbit_s + len(options.channels) * per
+    models = 2 if options.compare_magnet else 1
+    if options.liftoff:
+        total += models * (options.rest_s + options.liftoff_s + options.levitate_s * 0)
+    if options.restore:
+        total += models * (options.restore_after_s + options.restore_s + options.levitate_s)
+    return int(total / sample_time)
+
+
+def qualify(params, design=None, options: QualifyOptions | None = None, progress=None, log=None) -> QualifyResult:
+    """Qualify the law (``design`` = a controller file's LtiDesign, None = the paper's PID)."""
+    options = (options or QualifyOptions())
+    t_wall = time.perf_counter()
+    plant, ctrl = prepare_levitated(params, options.catcher, options.seed, design=design)
+    ts = ctrl.sample_time
+    options.validated(ts)
+    say = log or (lambda text: None)
+    bar = progress or (lambda n: None)
+    c = params.radial_clearance
+    desc = (f"PID Kp={ctrl.gains.kp:g} Ki={ctrl.gains.ki:g} 1/s Kd={ctrl.gains.kd:g} s tau_d={ctrl.gains.tau_d:g} s, "
+            f"G_a={ctrl.gains.amplifier_gain:g} A/V" if design is None else design.summary())
+    result = QualifyResult(desc, params, options, clearance_m=c,
+                           stability="n/a (the paper's PID)" if design is None else design.stability)
+    samples = 0
+
+    # levitate and grade the orbit at speed
+    n_lev = int(round(options.levitate_s / ts))
+    n_orb = max(1, int(round(options.orbit_s / ts)))
+    guard = GUARD_FRACTION * c
+    try:
+        run_loop(plant, ctrl, n_lev, None, guard, bar)
+        _, before = run_loop(plant, ctrl, n_orb, None, guard, bar)
+        samples += n_lev + n_orb
+    except _Stopped as stop:
+        reason = f"the rotor does not levitate: {stop.reason}"
+        say(f"unstable: {reason}")
+        result.orbit = {"radius_m": None, "zone": "D", "reason": reason, "fraction_of_clearance": None}
+        for axis in options.channels:
+            result.sensitivity[axis] = ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex),
+                                                     0.0, stable=False, reason=reason)
+        result.wall_s = time.perf_counter() - t_wall
+        result.samples = samples + stop.j
+        return result
+    g = params.probe.sensitivity
+    d = before / g - 0.5 * params.amb.air_gap
+    r = np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))
+    radius = float(np.max(r))
+    half = len(r) // 2
+    growing = half > 0 and np.max(r[half:]) > 1.5 * np.max(r[:half]) and np.max(r[half:]) > 0.1 * c
+    result.orbit_xy = d
+    result.orbit = {"radius_m": radius, "fraction_of_clearance": radius / c, "zone": orbit_zone(radius, c),
+                    "speed_hz": params.rotor.spin_speed / (2 * math.pi), "window_s": options.orbit_s,
+                    "growing": bool(growing)}
+    say(f"levitated orbit at {result.orbit['speed_hz']:g} Hz: {radius * 1e6:.1f} um = {radius / c:.3f} x clearance, "
+        f"ISO 14839-2 zone {result.orbit['zone']}")
+
+    # the excitation's amplitude: the rule, then each channel from the same levitated state
+    amplitude, note = check_amplitude("probe", options.amplitude_V, params, radius)
+    if note:
+        result.notes.append(note)
+        say(note)
+    avoid = params.rotor.spin_speed / (2 * math.pi)
+    start_plant, start_ctrl = _snapshot(plant, ctrl)
+    for axis in options.channels:
+        p_ch, c_ch = _snapshot(start_plant, start_ctrl)
+        res = measure_channel(p_ch, c_ch, params, axis, options, amplitude, avoid, bar)
+        result.sensitivity[axis] = res
+        samples += int(round((options.settle_periods + options.periods) / options.resolution_hz / ts))
+        if res.stable:
+            say(f"{axis}: peak |G_s| = {res.peak:.3f} ({20 * math.log10(res.peak):.2f} dB) at {res.peak_hz:g} Hz, "
+                f"zone {res.zone}")
+        else:
+            say(f"{axis}: {res.reason}: zone D")
+
+    # lift-off and restore, with the paper's magnet and (for comparison) the nonlinear one
+    variants = [("linear" if params.amb.force_model == "linear" else "nonlinear", params)]
+    if options.compare_magnet and params.amb.force_model == "linear":
+        variants.append(("nonlinear", params.with_overrides(NONLINEAR_VARIANT)))
+    for model, p in variants:
+        if options.liftoff:
+            tr = liftoff_test(p, design, options, model, bar)
+            result.transients.append(tr)
+            say(_transient_line(tr))
+        if options.restore:
+            if model == variants[0][0]:
+                rp, rc = _snapshot(start_plant, start_ctrl)
+            else:
+                rp, rc = prepare_levitated(p, options.catcher, options.seed, design=design)
+                run_loop(rp, rc, n_lev, None, None, bar)
+            tr = restore_test(rp, rc, p, options, model, bar)
+            result.transients.append(tr)
+            say(_transient_line(tr))
+    result.wall_s = time.perf_counter() - t_wall
+    result.samples = samples
+    return result
+
+
+def _transient_line(tr: Transient) -> str:
+    what = "lift-off from rest" if tr.kind == "liftoff" else "restore at speed"
+    if tr.lifted:
+        return (f"{what} ({tr.model} magnet): off the catcher bearings after {tr.t_liftoff_s * 1e3:.2f} ms, "
+                f"settled after {tr.t_settle_s * 1e3:.2f} ms")
+    return f"{what} ({tr.model} magnet): did not lift off: {tr.reason}"
