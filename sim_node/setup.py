@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "amb-drop = amb_plant.cli:main",
+            "amb-qualify = amb_plant.qualify_cli:main",
             "sim_node = sim_node.sim:main",
             "amb-bench = sim_node.bringup:main",
         ],

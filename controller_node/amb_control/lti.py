@@ -24,13 +24,11 @@ leading denominator coefficient, an order above :data:`MAX_ORDER`, a prewarp fre
 (0, Nyquist). An unstable controller (a pole outside the unit circle after discretisation) is
 accepted and reported by :attr:`LtiDesign.stability`.
 
-Anti-windup (:class:`LtiController`): back-calculation in the self-conditioned form of Hanus
-(Hanus, Kinnaert & Henrotte 1987): the state update uses the saturated output,
-x+ = A x + B e + B D^-1 (u_sat - u), which equals the linear law while unsaturated and, when
-saturated, drives the state as if the input had been the one that produces u_sat. It needs
-D != 0 and a controller whose zeros (eigenvalues of A - B D^-1 C) lie inside the unit circle;
-for any other law the state is clamped instead (held while that axis saturates). Which one an
-axis uses is in :attr:`LtiDesign.anti_windup`.
+Anti-windup (:class:`LtiController`): conditional state update (clamping), the generalisation of
+the built-in PID's conditional integration. While an axis' output saturates, its state update is
+skipped whenever it would drive the unsaturated output, at the same input, further beyond the
+limit (u_trial = C x+ + D e further out than u = C x + D e); otherwise the state moves. A law
+without states (a static gain) needs none.
 """
 from __future__ import annotations
 
@@ -121,7 +119,7 @@ class LtiDesign:
 
     @property
     def anti_windup(self) -> tuple:
-        return tuple(_anti_windup_gain(law)[0] for law in self.laws)
+        return tuple(_anti_windup(law) for law in self.laws)
 
     def summary(self) -> str:
         how = f"domain {self.domain}" + (f", {self.discretisation}" if self.discretisation else "")
@@ -322,24 +320,15 @@ def load_controller_file(path, sample_time: float, expected_type: str | None = N
 
 
 # ---- running -------------------------------------------------------------------------------------
-def _anti_windup_gain(law: ChannelLaw):
-    """('back-calculation', B / D) when the self-conditioned form applies, else ('clamping', None)."""
-    if law.order == 0:
-        return "none (static gain)", None
-    if law.D == 0.0:
-        return "clamping", None
-    gain = law.B / law.D
-    zeros = np.linalg.eigvals(law.A - np.outer(gain, law.C))
-    if np.max(np.abs(zeros)) < 1.0 - 1e-12:
-        return "back-calculation", gain
-    return "clamping", None
+def _anti_windup(law: ChannelLaw) -> str:
+    return "none (static gain)" if law.order == 0 else "clamping"
 
 
 class LtiController:
     """Four axes of a file controller, with setpoint and amplifier saturation; one update per sample.
 
     ``update(v_s)`` -> i_c (A): e = setpoint - v_s, u = C x + D e, i_c = clip(u, +-current_limit),
-    then the state update with the anti-windup of the module docstring. The same interface as
+    then the state update with the conditional clamping of the module docstring. The same interface as
     :class:`amb_control.DiscretePid` (``update``, ``reset(preload_current)``).
     """
 
@@ -355,8 +344,6 @@ class LtiController:
         self.B = np.zeros((n, self.channels))
         self.C = np.zeros((self.channels, n))
         self.D = np.array([law.D for law in design.laws])
-        self.L = np.zeros((n, self.channels))          # back-calculation gains
-        self.clamp = np.zeros(self.channels, dtype=bool)
         self.blocks = []
         start = 0
         for j, law in enumerate(design.laws):
@@ -365,11 +352,6 @@ class LtiController:
             self.A[sl, sl] = law.A
             self.B[sl, j] = law.B
             self.C[j, sl] = law.C
-            how, gain = _anti_windup_gain(law)
-            if gain is not None:
-                self.L[sl, j] = gain
-            elif how == "clamping":
-                self.clamp[j] = True
             start += law.order
         self.x = np.zeros(n)
 
@@ -427,9 +409,10 @@ class LtiController:
         x_next = self.A @ x + self.B @ e
         saturated = out != u
         if saturated.any():
-            x_next += self.L @ (out - u)
-            for j in np.flatnonzero(saturated & self.clamp):
-                sl = self.blocks[j]
-                x_next[sl] = x[sl]
+            trial = self.C @ x_next + self.D * e
+            for j in np.flatnonzero(saturated):
+                if (u[j] > limit and trial[j] > u[j]) or (u[j] < -limit and trial[j] < u[j]):
+                    sl = self.blocks[j]
+                    x_next[sl] = x[sl]          # hold: the update would wind the axis further
         self.x = x_next
         return out

@@ -66,6 +66,20 @@ NONLINEAR_VARIANT = {"amb.force_model": "nonlinear", "amb.saturation_flux_densit
                      "amb.amplifier_voltage_limit_V": 48.0, "amb.coil_resistance_ohm": 1.0}
 
 
+#: the levitated orbit counts as growing when its last revolution's peak radius exceeds the first's by this
+GROWTH_LIMIT = 1.02
+#: revolutions followed to confirm a growing orbit (unstable when it has grown further by then)
+CONFIRM_REVOLUTIONS = 20
+
+
+def orbit_growth(radius, revolution: int) -> float:
+    """Peak radius of the last revolution over that of the first (1: steady)."""
+    if len(radius) < 2 * revolution:
+        return 1.0
+    first = float(np.max(radius[:revolution]))
+    return float(np.max(radius[-revolution:])) / first if first > 0 else 1.0
+
+
 def sensitivity_zone(peak: float) -> str:
     """ISO 14839-3 zone of a peak |G_s| (inf / nan: D)."""
     for zone, limit in SENSITIVITY_ZONES:
@@ -88,7 +102,7 @@ class QualifyOptions:
 
     channels: tuple = AXES
     f_min_hz: float = 10.0
-    f_max_hz: float = 5000.0
+    f_max_hz: float = 5100.0                 # lines up to 5.1 kHz: "at least 5 kHz" past the harmonic at 5 kHz
     resolution_hz: float = 10.0
     amplitude_V: float | None = None          # excitation peak; None = the amplitude rule's maximum
     settle_periods: int = 1
@@ -439,6 +453,8 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
     plant, ctrl = prepare_levitated(params, options.catcher, options.seed, design=design)
     ts = ctrl.sample_time
     options.validated(ts)
+    if options.amplitude_V is not None:
+        check_amplitude("probe", options.amplitude_V, params, 0.0)     # refused before anything runs
     say = log or (lambda text: None)
     bar = progress or (lambda n: None)
     c = params.radial_clearance
@@ -470,17 +486,54 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
     d = before / g - 0.5 * params.amb.air_gap
     r = np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))
     radius = float(np.max(r))
-    half = len(r) // 2
-    growing = half > 0 and np.max(r[half:]) > 1.5 * np.max(r[:half]) and np.max(r[half:]) > 0.1 * c
+    omega = params.rotor.spin_speed
+    rev = max(1, int(round(2 * math.pi / omega / ts))) if omega > 0 else max(1, n_orb // 4)
+    growth = orbit_growth(r, rev)
+    unstable = None
+    if growth > GROWTH_LIMIT:
+        # the orbit grows from one revolution to the next: follow it longer to tell a slow
+        # instability from a settling transient (a stable loop's orbit stops growing)
+        try:
+            _, more = run_loop(plant, ctrl, CONFIRM_REVOLUTIONS * rev, None, guard, bar)
+            samples += CONFIRM_REVOLUTIONS * rev
+            dm = more / g - 0.5 * params.amb.air_gap
+            r2 = np.concatenate([r, np.maximum(np.hypot(dm[:, 0], dm[:, 1]), np.hypot(dm[:, 2], dm[:, 3]))])
+            total = orbit_growth(r2, rev)
+            if total > growth:
+                rate = math.log(total) / ((len(r2) - rev) * ts)
+                unstable = (f"unstable: the levitated orbit grows by {100 * (total - 1):.0f} % in "
+                            f"{(len(r2) - rev) * ts * 1e3:.0f} ms (growth rate {rate:.1f} 1/s)")
+        except _Stopped as stop:
+            samples += stop.j
+            unstable = f"unstable: the levitated orbit grows: {stop.reason}"
     result.orbit_xy = d
     result.orbit = {"radius_m": radius, "fraction_of_clearance": radius / c, "zone": orbit_zone(radius, c),
-                    "speed_hz": params.rotor.spin_speed / (2 * math.pi), "window_s": options.orbit_s,
-                    "growing": bool(growing)}
+                    "speed_hz": omega / (2 * math.pi), "window_s": options.orbit_s,
+                    "growth_per_window": growth}
     say(f"levitated orbit at {result.orbit['speed_hz']:g} Hz: {radius * 1e6:.1f} um = {radius / c:.3f} x clearance, "
         f"ISO 14839-2 zone {result.orbit['zone']}")
 
     # the excitation's amplitude: the rule, then each channel from the same levitated state
-    amplitude, note = check_amplitude("probe", options.amplitude_V, params, radius)
+    reason = unstable
+    amplitude = note = None
+    if reason is None:
+        try:
+            amplitude, note = check_amplitude("probe", options.amplitude_V, params, radius)
+        except ExcitationError as exc:
+            if options.amplitude_V is not None and radius <= 0.3 * c:
+                raise
+            reason = f"not measured: {str(exc).removeprefix('excitation: ')}"
+    if reason is not None:
+        say(reason)
+        if unstable:
+            result.orbit["zone"] = "D"
+            result.orbit["reason"] = unstable
+        for axis in options.channels:
+            result.sensitivity[axis] = ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex),
+                                                     0.0, stable=False, reason=reason)
+        result.wall_s = time.perf_counter() - t_wall
+        result.samples = samples
+        return result
     if note:
         result.notes.append(note)
         say(note)

@@ -103,6 +103,7 @@ class _Batch:
         self.v = np.zeros((size, 4))        # probe volts published for the sample
         self.y = np.zeros((size, L.N_STATE))
         self.u = np.zeros((size, L.N_INPUT))
+        self.e = np.zeros((size, 4))        # volts an excitation added to the probe signals (V)
         self.m = np.zeros((size, L.N_CB), dtype=np.int64)
         self.aux = np.zeros((size, L.N_AUX))
         self.n = 0
@@ -194,6 +195,14 @@ class SimNode:
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self.sensor_pub = self.inbox = None
         self.controller = None
+        # excitation (parameter ``excitation``, topic truth/excitation) and the coil amplifier model
+        from collections import deque
+        from amb_plant.elements.amb import CoilAmplifier, MagneticBearing
+        from .injection import ExcitationPort
+        self._recent_radius = deque(maxlen=20)      # probe-plane orbit radius of the last truth batches
+        self.excitation = ExcitationPort(node, params, self.ts, every(v["truth_period_s"]), LS.TRUTH_QOS, self.event,
+                                         lambda: max(self._recent_radius, default=0.0))
+        self.amplifier = CoilAmplifier(MagneticBearing.from_params(params), self.ts)
         if self.embedded:
             from controller_node.controller_ros import ControllerServices
             self.controller = ControllerServices(node, params, sample_rate=self.rate,
@@ -226,7 +235,7 @@ class SimNode:
         self.k = 0
         self.current = [math.nan] * 4          # nothing held yet
         self.zeta = [1.0] * 4
-        self._fast_input = hasattr(self.plant, "_fsal") and getattr(self.plant.u, "shape", None) == (8,)
+        self._fast_input = hasattr(self.plant, "_fsal") and getattr(self.plant.u, "shape", None) == (L.N_INPUT,)
         pr = self.probes
         self._ideal_probes = pr.alpha == 1.0 and pr.noise_rms == 0.0 and L.X == 0 and L.Y == 1 \
             and L.TILT_X == 2 and L.TILT_Y == 3
@@ -358,6 +367,7 @@ class SimNode:
 
     def flush_truth(self):
         """Publish everything recorded so far (at the end of a run)."""
+        self.excitation.flush()
         if self.current_batch.n:
             self.pending_batches.append(self.current_batch)
             self.current_batch = _Batch(self.batch, self.L)
@@ -370,9 +380,12 @@ class SimNode:
         rows = truth_rows(self.params, b.t[:n], b.y[:n], b.aux[:n], b.m[:n])
         if not self._ideal_probes:
             # the volts the controller saw (probe noise and bandwidth of the `probe:` section), which
-            # the DAQ samples too - one probe signal on the rig - instead of truth_rows' ideal ones
+            # the DAQ samples too - one probe signal on the rig - instead of truth_rows' ideal ones;
+            # the probe's own output: before the excitation's injection point
             for j, axis in enumerate(("x1", "y1", "x2", "y2")):
-                rows[:, self.COLUMN[f"probe_{axis}_voltage"]] = b.v[:n, j]
+                rows[:, self.COLUMN[f"probe_{axis}_voltage"]] = b.v[:n, j] - b.e[:n, j]
+        d = (b.v[:n] - b.e[:n]) / self._probe_gain - self._probe_offset
+        self._recent_radius.append(float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3])))))
         msg = self.truth_msg
         msg.layout.dim[0].size = n
         msg.layout.dim[0].stride = n * len(self.columns)
@@ -572,6 +585,10 @@ class SimNode:
                 got = None
             if k % self.clock_every == 0:
                 self._clock_due = t
+            injected = self.excitation.at(k) if self.excitation.busy else None
+            if injected is not None:
+                volts = [v + e for v, e in zip(volts, injected[0])]
+                plant.set_disturbance_force(injected[1])
             if self.embedded:
                 core = self.controller.core
                 with core.lock:
@@ -628,7 +645,12 @@ class SimNode:
                 self._apply(got[0], got[1], t, k)
             if k % 1000 == 0:
                 self._marks.append((k, time.monotonic()))
+            if self.amplifier.active and all(math.isfinite(c) for c in self.current):
+                # the coils follow the held command at the rate the supply voltage allows
+                plant.set_input(self.amplifier.drive(self.current, plant.amb_displacements()), self.zeta)
             where = self._record(k, volts)
+            if injected is not None:
+                where[0].e[where[1]] = injected[0]
             if k % self.state_every == 0:
                 self._state_due = where
             try:

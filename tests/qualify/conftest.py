@@ -1,0 +1,5 @@
+"""Qualification tests: the analytic loop model (_analytic) is imported from here."""
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))

@@ -1,0 +1,98 @@
+"""The measured ISO 14839-3 sensitivity of the embedded loop against the test's own analytic model.
+
+The oracle (``_analytic``) is the linear loop written from the paper with scipy only: rigid rotor
+with gyroscopics at 200 Hz, probes at -+l_s, magnets at -+l_a, the paper's PID (Tustin), the
+zero-order hold. amb-qualify measures G_s = V'/E with a multisine at the probe injection point of
+x1 (the other loops closed) on the running plant (full model: catcher bearings, unbalance,
+gravity; the rotor never touches them). Tolerances: the issue's 0.5 dB / 5 deg / 2 % on the peak;
+what remains is the integration error (rtol 1e-6) and the slow integrator mode (-5.6 1/s, 0.2 s)
+not settled after one period, seen at the lowest lines (0.02 dB / 0.4 deg at 50 Hz when measured).
+Lines every 20 Hz from 20 Hz to 5.1 kHz (one 50 ms settling period + one measured: 10k samples).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import _analytic as A
+from amb_control.lti import design_from_mapping
+from amb_plant import load_parameters
+from amb_plant.qualify import QualifyOptions, qualify, sensitivity_zone
+
+FAST = dict(channels=("x1",), f_min_hz=20.0, f_max_hz=5100.0, resolution_hz=20.0, settle_periods=1, periods=1,
+            levitate_s=0.03, orbit_s=0.005, liftoff=False, restore=False)
+
+
+def _pid_file(params, kd=None):
+    num, den = A.pid_tf(params.controller, kd)
+    return design_from_mapping({"type": "transfer_function", "domain": "s", "discretisation": "tustin",
+                                "num": num, "den": den}, 1.0 / params.controller.sample_rate)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    params = load_parameters()
+    return params, qualify(params, None, QualifyOptions(**FAST))
+
+
+def test_measured_sensitivity_of_the_paper_pid_equals_the_analytic_model(paper):
+    params, result = paper
+    ch = result.sensitivity["x1"]
+    assert ch.stable, ch.reason
+    assert ch.f_hz[0] == pytest.approx(20.0) and ch.f_hz[-1] >= 5000.0
+    assert not np.any(np.isclose(np.mod(ch.f_hz, 200.0), 0.0)), "the running speed's harmonics are left out"
+    expected = A.sensitivity(params, ch.f_hz)[:, 0]
+    db = 20 * np.log10(np.abs(ch.g_s) / np.abs(expected))
+    deg = np.degrees(np.angle(ch.g_s / expected))
+    assert np.max(np.abs(db)) < 0.5, f"worst {np.max(np.abs(db)):.3f} dB at {ch.f_hz[np.argmax(np.abs(db))]:g} Hz"
+    assert np.max(np.abs(deg)) < 5.0, f"worst {np.max(np.abs(deg)):.3f} deg"
+    peak, f_peak = A.peak(params)
+    assert ch.peak == pytest.approx(peak, rel=0.02)
+    assert abs(ch.peak_hz - f_peak) <= 20.0
+    assert ch.zone == sensitivity_zone(peak) == "A"
+    # G_o and G_c from the same measurement: G_s = 1/(1 + G_o), G_c = 1 - G_s
+    np.testing.assert_allclose(1.0 / (1.0 + ch.g_o), ch.g_s, rtol=1e-9)
+    # the excitation obeyed the amplitude rule: the orbit stayed inside zone A (0.3 c_min)
+    assert ch.max_radius_m < 0.3 * params.radial_clearance
+
+
+def test_a_transfer_function_equal_to_the_pid_gives_the_same_sensitivity(paper):
+    """The file law is the Tustin map of the same G_c, so the loop is the same: the peak within 1 %
+    (the issue), and in fact every line within 1e-4 (rounding and the first sample's derivative
+    memory, which the built-in PID primes and the file law does not)."""
+    params, pid = paper
+    tf = qualify(params, _pid_file(params), QualifyOptions(**FAST))
+    a, b = pid.sensitivity["x1"], tf.sensitivity["x1"]
+    assert b.stable
+    assert b.peak == pytest.approx(a.peak, rel=0.01)
+    np.testing.assert_allclose(b.g_s, a.g_s, rtol=1e-4)
+
+
+def test_degraded_derivative_gain_moves_the_zone_as_the_analytic_model_says():
+    """Kd = 0.6 ms (from 1.4 ms): the analytic peak rises to 3.5 at 160 Hz, zone B."""
+    params = load_parameters(overrides={"controller.Kd_s": 6e-4})
+    peak, _ = A.peak(params)
+    assert sensitivity_zone(peak) == "B"
+    opts = QualifyOptions(**{**FAST, "f_max_hz": 1000.0})
+    ch = qualify(params, None, opts).sensitivity["x1"]
+    assert ch.stable
+    assert ch.zone == "B"
+    assert ch.peak == pytest.approx(peak, rel=0.02)
+
+
+def test_an_unstable_loop_is_reported_unstable_zone_d_without_hanging():
+    """Kp = 0.3 (from 2.3): the loop stiffness G_probe G_a k_i Kp = 1.6e5 N/m is below the magnets'
+    negative stiffness k_x = 2.66e5 N/m, the analytic closed loop has a real pole outside the unit
+    circle, the rotor falls off the centre in ~15 ms. qualify stops when the orbit passes 0.5 c_min
+    or the rotor is caught, and grades every axis D, after a fraction of the planned samples."""
+    params = load_parameters(overrides={"controller.Kp": 0.3})
+    assert not A.closed_loop_stable(params)
+    r = qualify(params, None, QualifyOptions(**{**FAST, "channels": ("x1", "y1")}))
+    assert r.zone == "D" and r.orbit["zone"] == "D"
+    for axis in ("x1", "y1"):
+        j = r.sensitivity[axis].as_json()
+        assert j["zone"] == "D" and j["stable"] is False and j["peak"] is None
+        assert "caught" in j["reason"] or "orbit radius passed" in j["reason"], j["reason"]
+    assert r.samples < 0.03 * params.controller.sample_rate, "stopped early, not after the whole run"
