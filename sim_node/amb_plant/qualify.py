@@ -196,10 +196,11 @@ class Transient:
     t_liftoff_s: float | None
     t_settle_s: float | None
     reason: str = ""
+    note: str = ""
 
     def as_json(self) -> dict:
-        return {"model": self.model, "lifted_off": self.lifted, "t_liftoff_s": self.t_liftoff_s,
-                "t_settle_s": self.t_settle_s, "reason": self.reason,
+        return {"model": self.model, "lifted_off": bool(self.lifted), "t_liftoff_s": self.t_liftoff_s,
+                "t_settle_s": self.t_settle_s, "reason": self.reason, "note": self.note,
                 "final_radius_m": float(self.radius_m[-1]) if self.radius_m.size else None,
                 "peak_current_A": float(np.max(self.current_A)) if self.current_A.size else None}
 
@@ -369,21 +370,29 @@ def _transient(plant, ctrl, params, duration, kind, model, progress=None) -> Tra
         if progress is not None and j % 2000 == 0:
             progress(2000 if j else 0)
     t = ts * np.arange(m)
-    radius, current, contact = radius[:m], current[:m], contact[:m]
-    c = params.radial_clearance
+    return analyse_transient(kind, model, t, radius[:m], current[:m], contact[:m], params.radial_clearance,
+                             limit, ts, reason)
+
+
+def analyse_transient(kind, model, t, radius, current, contact, clearance, limit, ts, reason="") -> Transient:
+    """Lift-off and settling times from the histories after power-on (see module docstring)."""
+    c = clearance
+    m = len(t)
     touching = np.flatnonzero(contact > 0)
-    lifted = m > 0 and contact[-1] == 0 and radius[-1] < GUARD_FRACTION * c
+    lifted = bool(m > 0 and contact[-1] == 0 and radius[-1] < GUARD_FRACTION * c and not reason)
     t_lift = t_settle = None
     if lifted:
         t_lift = float(t[touching[-1] + 1]) if touching.size else 0.0
         tail = max(1, int(round(0.01 / ts)))
         final = float(np.mean(radius[-tail:]))
         outside = np.flatnonzero(np.abs(radius - final) > SETTLE_FRACTION * c)
-        t_settle = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < m else (
-            0.0 if not outside.size else None)
-        if t_settle is None:
+        if not outside.size:
+            t_settle = 0.0
+        elif outside[-1] + 1 < m:
+            t_settle = float(t[outside[-1] + 1])
+        else:
             lifted, reason = False, "still moving at the end of the test"
-    if not lifted and not reason:
+    if not lifted and not reason and m:
         sat = float(np.mean(current >= limit * (1 - 1e-9)))
         if contact[-1] > 0:
             reason = (f"after {m * ts:.3f} s a journal still touches a catcher bearing; |i_c| was at the "
@@ -393,7 +402,8 @@ def _transient(plant, ctrl, params, duration, kind, model, progress=None) -> Tra
         else:
             reason = (f"the orbit radius ends at {radius[-1] * 1e6:.0f} um (> {GUARD_FRACTION:g} x clearance): "
                       f"the loop does not settle")
-    return Transient(kind, model, t, radius, current, contact, lifted, t_lift, t_settle, reason)
+    note = "" if touching.size or not m else "no journal touched a catcher bearing after power-on (in flight then)"
+    return Transient(kind, model, t, radius, current, contact, lifted, t_lift, t_settle, reason, note)
 
 
 def liftoff_test(params, design, options: QualifyOptions, model="linear", progress=None) -> Transient:

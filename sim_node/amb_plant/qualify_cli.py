@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import yaml
+from tqdm import tqdm
 
 from amb_control.lti import ControllerFileError, load_controller_file
 from amb_params import ParameterError, load_parameters
@@ -89,7 +90,8 @@ def main(argv=None) -> int:
         return 2
     if len(designs) == 2 and designs[0][1] == designs[1][1]:
         designs[1] = (designs[1][0], designs[1][1] + " (compare)")
-    log = (lambda text: None) if args.quiet else (lambda text: print(f"amb-qualify: {text}", file=sys.stderr))
+    # tqdm.write: the lines go above the progress bar instead of into it
+    log = (lambda text: None) if args.quiet else (lambda text: tqdm.write(f"amb-qualify: {text}", file=sys.stderr))
     results = []
     for design, label in designs:
         n = total_samples(options, 1.0 / params.controller.sample_rate)

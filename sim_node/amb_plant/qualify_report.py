@@ -35,7 +35,7 @@ def bode_figure(results, labels, path):
             if ch is None or not ch.stable or ch.f_hz.size == 0:
                 continue
             ax[0].semilogx(ch.f_hz, _db(ch.g_s), style, lw=1.2, label=f"{label} {axis}")
-            ax[1].semilogx(ch.f_hz, np.degrees(np.angle(ch.g_s)), style, lw=1.0, label=f"{label} {axis}")
+            ax[1].semilogx(ch.f_hz, np.degrees(np.unwrap(np.angle(ch.g_s))), style, lw=1.0, label=f"{label} {axis}")
     for zone, limit in SENSITIVITY_ZONES:
         ax[0].axhline(_db(limit), color="grey", lw=0.8, ls=":")
         ax[0].text(ax[0].get_xlim()[0] if ax[0].lines else 10, _db(limit) + 0.2, f"{zone}/{chr(ord(zone) + 1)} "
@@ -188,7 +188,7 @@ def markdown(results, labels) -> str:
             lines.append(f"| {label} | {tr.kind} | {tr.model} | {'yes' if tr.lifted else 'NO'} | "
                          f"{_fmt(None if tr.t_liftoff_s is None else tr.t_liftoff_s * 1e3, '.2f')} | "
                          f"{_fmt(None if tr.t_settle_s is None else tr.t_settle_s * 1e3, '.2f')} | "
-                         f"{_fmt(j['peak_current_A'], '.3f')} | {tr.reason} |")
+                         f"{_fmt(j['peak_current_A'], '.3f')} | {tr.reason or tr.note} |")
     lines += ["", "![lift-off and restore](transients.png)", ""]
     for r, label in zip(results, labels):
         lines.append(f"{label}: {r.samples} control samples in {r.wall_s:.1f} s wall.")
