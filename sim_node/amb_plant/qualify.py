@@ -151,6 +151,7 @@ class ChannelResult:
     max_radius_m: float = 0.0
     repeatability: float = 0.0   # largest relative change of a line between the measured periods
     note: str = ""
+    wall_s: float = 0.0          # wall time of this axis' measurement
 
     @property
     def g_c(self):
@@ -179,7 +180,7 @@ class ChannelResult:
                 "peak_hz": self.peak_hz if stable else None, "zone": self.zone, "stable": stable,
                 "reason": self.reason, "excitation_peak_V": self.amplitude_V,
                 "max_orbit_radius_m": self.max_radius_m, "repeatability": self.repeatability,
-                "lines": int(self.f_hz.size)}
+                "lines": int(self.f_hz.size), "wall_s": self.wall_s}
 
 
 @dataclass
@@ -551,7 +552,9 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
     start_plant, start_ctrl = _snapshot(plant, ctrl)
     for axis in options.channels:
         p_ch, c_ch = _snapshot(start_plant, start_ctrl)
+        w0 = time.perf_counter()
         res = measure_channel(p_ch, c_ch, params, axis, options, amplitude, avoid, bar)
+        res.wall_s = time.perf_counter() - w0
         result.sensitivity[axis] = res
         samples += int(round((options.settle_periods + options.periods) / options.resolution_hz / ts))
         if res.stable:

@@ -4,6 +4,7 @@
     amb-bench fail          # == ros2 service call /amb/fail std_srvs/srv/Trigger
     amb-bench restore       # == ros2 service call /amb/restore std_srvs/srv/Trigger
     amb-bench demo          # DDCB then SDCB drop, two bags under bags/, then amb-analyze
+    amb-bench qualify       # ISO 14839-3/-2 qualification of the running bench's controller (hil_qualify)
 
 ``up`` starts sim_node, controller_node and daq_node as separate processes in namespace ``amb``
 with one parameters file (``config/bench.yaml``, the paper's defaults), streams their logs with
@@ -535,6 +536,26 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def add_qualify_parser(sub):
+    """The ``qualify`` subcommand of amb-bench (its options mirror amb-qualify's)."""
+    q = sub.add_parser("qualify", help="ISO 14839-3 sensitivity and ISO 14839-2 orbit of the running bench's "
+                       "controller (HIL), restore test; report")
+    q.add_argument("--params", help="physics parameters YAML the bench runs (default: amb_params/paper.yaml)")
+    q.add_argument("--set", action="append", metavar="KEY=VALUE", help="paper.yaml override the bench runs with")
+    q.add_argument("--channels", default="x1,y1,x2,y2")
+    q.add_argument("--json", metavar="PATH")
+    q.add_argument("--report", metavar="DIR")
+    q.add_argument("--amplitude", type=float, metavar="V")
+    q.add_argument("--f-min-hz", type=float, default=10.0)
+    q.add_argument("--f-max-hz", type=float, default=5100.0)
+    q.add_argument("--resolution-hz", type=float, default=10.0)
+    q.add_argument("--periods", type=int, default=2)
+    q.add_argument("--settle-periods", type=int, default=1)
+    q.add_argument("--no-restore", action="store_true")
+    q.add_argument("--timeout", type=float, default=1800.0, help="wall seconds allowed per step")
+    return q
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="amb-bench", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -555,6 +576,7 @@ def main(argv=None) -> int:
     demo.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE")
     demo.add_argument("--timeout", type=float, default=1800.0, help="wall seconds allowed per step")
     demo.add_argument("--verbose", action="store_true", help="stream the nodes' logs")
+    add_qualify_parser(sub)
     args = ap.parse_args(argv)
     # this process's own participant (fail, restore, the demo's client) follows the bench's rule
     env = network_env(os.environ)
@@ -565,6 +587,10 @@ def main(argv=None) -> int:
         return cmd_up(args)
     if args.cmd in ("fail", "restore"):
         return cmd_trigger(args.cmd, args)
+    if args.cmd == "qualify":
+        # imported here: it loads the plant library (numba, scipy), which up/fail/restore do not need
+        from .hil_qualify import cmd_qualify
+        return cmd_qualify(args)
     return cmd_demo(args)
 
 
