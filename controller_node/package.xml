@@ -18,6 +18,7 @@
   <!-- amb_control.lti: controller files (YAML), conversion and discretisation (scipy.signal) -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
