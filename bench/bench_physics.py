@@ -108,7 +108,8 @@ def scipy_drive(plant, duration, method):
     n_events = 0
     w = time.perf_counter()
     while t < t_end:
-        sol = solve_ivp(fun, (t, t_end), plant.y, method=method, rtol=plant.rtol, atol=plant.atol, events=events)
+        sol = solve_ivp(fun, (t, t_end), plant.y, method=method, rtol=np.maximum(plant.rtol_vector, 1e-13),
+                        atol=plant.atol, events=events)
         if sol.status == -1:
             raise RuntimeError(sol.message)
         t = sol.t[-1]

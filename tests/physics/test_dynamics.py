@@ -204,3 +204,31 @@ def test_dense_output_is_fourth_order():
         w = dense @ np.array([th, th ** 2, th ** 3, th ** 4])
         errs.append(abs(1.0 + h * (w @ k) - math.exp(th * h)))
     assert math.log2(errs[0] / errs[1]) == pytest.approx(5.0, abs=0.35)
+
+
+def test_error_norm_weighs_angles_on_their_absolute_scale(params):
+    """Spin, race and cage angles grow by 2 pi per turn (~700 rad in a 0.5 s drop). An angle error
+    of one absolute tolerance must count the same at 0 rad and at 700 rad: with a tolerance relative
+    to max|y| it counted 700x less (issue 13 item 8). A displacement keeps its relative part."""
+    from amb_plant.integrate.stepper import error_norm
+    from amb_plant.model.plant import ANGLE_STATES
+    plant = Plant(params, "ddcb", seed=1, rtol=1e-6)
+    angles = [L.SPIN_ANGLE, L.cb_index(0, L.CB_INNER_ANGLE), L.cb_index(1, L.CB_MID_ANGLE),
+              L.cb_index(0, L.CB_CAGE_INNER), L.cb_index(1, L.CB_CAGE_OUTER)]
+    assert set(angles) <= set(ANGLE_STATES)
+    for i in angles:
+        err = np.zeros(L.N_STATE)
+        err[i] = plant.atol[i]
+        y0 = np.zeros(L.N_STATE)
+        turned = y0.copy()
+        turned[i] = 700.0
+        at_zero = error_norm(err, y0, y0, plant.rtol_vector, plant.atol)
+        assert at_zero == pytest.approx(1 / math.sqrt(L.N_STATE), rel=1e-12)
+        assert error_norm(err, turned, turned, plant.rtol_vector, plant.atol) == at_zero
+    # a displacement of 10 clearances: its tolerance grows with it
+    err = np.zeros(L.N_STATE)
+    err[L.X] = plant.atol[L.X]
+    far = np.zeros(L.N_STATE)
+    far[L.X] = 10 * params.radial_clearance
+    assert error_norm(err, far, far, plant.rtol_vector, plant.atol) == pytest.approx(
+        error_norm(err, np.zeros(L.N_STATE), np.zeros(L.N_STATE), plant.rtol_vector, plant.atol) / 11)

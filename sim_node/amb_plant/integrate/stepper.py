@@ -15,12 +15,15 @@ interpolant. It differs from ``solve_ivp`` where the bench needs it:
 
 Error control. For the step from y0 to y1 with error estimate err = h sum_i e_i k_i::
 
-    norm = sqrt(mean((err_i / (atol_i + rtol * max(|y0_i|, |y1_i|)))^2))
+    norm = sqrt(mean((err_i / (atol_i + rtol_i * max(|y0_i|, |y1_i|)))^2))
 
 the step is accepted when norm <= 1, and the next step is
 h * min(5, max(0.2, 0.9 * norm^(-1/(q+1)))) with q the order of the error estimator (no
 growth right after a rejection). (A PI law, as in Hairer's DOPRI5, was measured here: it
-halves the rejections but takes more steps on this contact-stiff problem, so it is not used.) ``atol_i = rtol * scale_i`` with per-component scales, so a
+halves the rejections but takes more steps on this contact-stiff problem, so it is not used.)
+``atol_i = rtol * scale_i`` with per-component scales, and ``rtol_i`` is ``rtol`` or 0: angles
+(spin, race and cage angles grow without bound, ~700 rad in a 0.5 s drop) are measured on their
+absolute scale only, since a tolerance relative to max|y| would loosen them with every turn. So a
 single knob (rtol) tightens everything: that is what the convergence tests turn.
 
 Status codes returned: see ``STATUS_*``.
@@ -90,6 +93,19 @@ def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
 
 
 @njit(cache=True, error_model="numpy")
+def error_norm(err, y0, y1, rtol, atol):
+    """RMS of err_i / (atol_i + rtol_i max(|y0_i|, |y1_i|)); nan when y1 is not finite."""
+    n = err.shape[0]
+    acc = 0.0
+    for i in range(n):
+        if not math.isfinite(y1[i]):
+            return math.nan
+        r = err[i] / (atol[i] + rtol[i] * max(abs(y0[i]), abs(y1[i])))
+        acc += r * r
+    return math.sqrt(acc / n)
+
+
+@njit(cache=True, error_model="numpy")
 def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytmp, ftmp, aux, g,
               work, stats, which):
     _dense(theta, h, y0, y1, k, n_stages, dense, hermite, ytmp)
@@ -104,6 +120,8 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
               hermite, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
               stats, max_steps):
     """Advance y (in place) from t towards t_end. Returns (status, t, h, event, out_n, out_next).
+
+    ``rtol`` and ``atol`` are per-component arrays (see the module docstring).
 
     The pairs are FSAL: the last row of ``a`` holds the propagated weights, so the last stage is
     the new solution and no separate weight vector is needed.
@@ -190,17 +208,8 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
             if coef != 0.0:
                 for i in range(n):
                     errvec[i] += coef * k[s, i]
-        acc_norm = 0.0
-        finite = True
-        for i in range(n):
-            err = errvec[i]
-            scale = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
-            r = err / scale
-            acc_norm += r * r
-            if not math.isfinite(ynew[i]):
-                finite = False
-        norm = math.sqrt(acc_norm / n)
-        if not finite or not math.isfinite(norm):
+        norm = error_norm(errvec, y, ynew, rtol, atol)
+        if not math.isfinite(norm):
             if h <= h_min:
                 return STATUS_NONFINITE, t, h, -1, out_n, out_next
             h *= MIN_FACTOR

@@ -156,6 +156,20 @@ def state_scales(params) -> np.ndarray:
     return s
 
 
+#: State entries that are angles (rad): they grow by ~2 pi per turn (700 rad in a 0.5 s drop), so
+#: their error is measured against the absolute scale alone (no part relative to max|y|).
+ANGLE_STATES = (L.SPIN_ANGLE,) + tuple(
+    L.cb_index(k, off) for k in range(L.N_CB)
+    for off in (L.CB_INNER_ANGLE, L.CB_MID_ANGLE, L.CB_CAGE_INNER, L.CB_CAGE_OUTER))
+
+
+def relative_tolerances(rtol: float) -> np.ndarray:
+    """Per-component relative tolerance: ``rtol``, 0 for the angles (:data:`ANGLE_STATES`)."""
+    r = np.full(L.N_STATE, float(rtol))
+    r[list(ANGLE_STATES)] = 0.0
+    return r
+
+
 class Plant:
     """Rotor on two AMBs and two catcher bearings (see module docstring).
 
@@ -164,7 +178,8 @@ class Plant:
     params : :class:`amb_plant.params.Parameters`
     catcher : 'ddcb' (double-decker) or 'sdcb' (single-decker)
     seed : seeds the unknowns of the paper, the initial cage angles (uniform in a ball pitch)
-    rtol : relative tolerance (default ``params.simulation.rtol``); atol = rtol * state scale
+    rtol : relative tolerance (default ``params.simulation.rtol``); atol = rtol * state scale,
+        angles absolute only (:func:`relative_tolerances`)
     method : 'DOPRI5' or 'BS3' (default ``params.simulation.method``)
     """
 
@@ -177,6 +192,7 @@ class Plant:
         if not (1e-13 <= self.rtol <= 1e-2):
             raise ValueError(f"rtol = {self.rtol!r} is out of range: accepted [1e-13, 1e-2]")
         self.atol = self.rtol * state_scales(params)
+        self.rtol_vector = relative_tolerances(self.rtol)
         self.method = method or params.simulation.method
         c, a, _, e, order, dense = tableau(method_id(self.method))
         self._tab = (c, a, e, dense, len(c), order, dense.shape[0] == 0)
@@ -240,8 +256,8 @@ class Plant:
             if recorder is not None:
                 out_n, out_next = recorder.n, recorder.next_time
             status, t, h, ev, out_n, out_next = S.integrate(
-                self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol, self.atol,
-                c, a, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
+                self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector,
+                self.atol, c, a, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
                 self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats, self.max_steps_per_call)
             self.t = t
             self.h = h
