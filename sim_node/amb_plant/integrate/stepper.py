@@ -58,7 +58,13 @@ STAT_RHS = 0
 STAT_ACCEPTED = 1
 STAT_REJECTED = 2
 STAT_EVENTS = 3
-N_STATS = 4
+STAT_TRACE = 4           # rows written to the step trace (see ``integrate``'s ``trace``)
+N_STATS = 5
+
+# step trace (diagnostics, bench/step_analysis.py): one row per attempted step
+TRACE_T, TRACE_H, TRACE_NORM, TRACE_ACCEPTED, TRACE_DOMINANT, TRACE_MODE = 0, 1, 2, 3, 4, 5
+TRACE_Y = 8              # then the state at the start of the step (N_STATE entries)
+TRACE_WIDTH = TRACE_Y + L.N_STATE
 
 SAFETY = 0.9
 MIN_FACTOR = 0.2
@@ -106,6 +112,32 @@ def error_norm(err, y0, y1, rtol, atol):
 
 
 @njit(cache=True, error_model="numpy")
+def _trace_step(trace, stats, t, h, norm, accepted, err, y0, y1, rtol, atol, mode):
+    """Write one row of the step trace (if there is room): what the step was and which state
+    component dominated its error estimate."""
+    row = stats[STAT_TRACE]
+    if row >= trace.shape[0]:
+        return
+    worst = -1.0
+    dominant = -1
+    for i in range(err.shape[0]):
+        r = abs(err[i]) / (atol[i] + rtol[i] * max(abs(y0[i]), abs(y1[i])))
+        if r > worst:
+            worst = r
+            dominant = i
+    trace[row, TRACE_T] = t
+    trace[row, TRACE_H] = h
+    trace[row, TRACE_NORM] = norm
+    trace[row, TRACE_ACCEPTED] = 1.0 if accepted else 0.0
+    trace[row, TRACE_DOMINANT] = dominant
+    for k in range(mode.shape[0]):
+        trace[row, TRACE_MODE + k] = mode[k]
+    for i in range(y0.shape[0]):
+        trace[row, TRACE_Y + i] = y0[i]
+    stats[STAT_TRACE] = row + 1
+
+
+@njit(cache=True, error_model="numpy")
 def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytmp, ftmp, aux, g,
               work, stats, which):
     _dense(theta, h, y0, y1, k, n_stages, dense, hermite, ytmp)
@@ -118,7 +150,7 @@ def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytm
 @njit(cache=True, error_model="numpy")
 def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, err_order,
               hermite, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
-              stats, max_steps):
+              stats, max_steps, trace):
     """Advance y (in place) from t towards t_end. Returns (status, t, h, event, out_n, out_next).
 
     ``rtol`` and ``atol`` are per-component arrays (see the module docstring).
@@ -129,6 +161,8 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
     ``f0``/``aux0`` hold f(t, y) and its outputs when ``fsal_valid`` (else recomputed).
     Output rows (``out_t[i]``, ``out_y[i]``) are written at ``out_next``, ``out_next + out_dt``, ...
     inside (t, t_end] while ``out_n < len(out_t)``; ``out_dt <= 0`` disables output.
+    ``trace`` (rows of ``TRACE_WIDTH``) receives one row per attempted step while it has room
+    (a 0-row array: no trace).
     """
     n = y.shape[0]
     k = np.empty((n_stages, n))
@@ -219,6 +253,8 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
             steps += 1
             continue
         nonfinite_last = False
+        if trace.shape[0] > 0:
+            _trace_step(trace, stats, t, h, norm, norm <= 1.0, errvec, y, ynew, rtol, atol, mode)
         if norm > 1.0:
             h *= max(MIN_FACTOR, SAFETY * norm ** (-1.0 / (err_order + 1)))
             stats[STAT_REJECTED] += 1

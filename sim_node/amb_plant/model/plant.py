@@ -207,6 +207,8 @@ class Plant:
         self._fsal = False
         self.stats = np.zeros(S.N_STATS, dtype=np.int64)
         self.events: list[Event] = []
+        #: step trace (diagnostics): rows of ``stepper.TRACE_WIDTH``, filled while there is room
+        self.trace = np.zeros((0, S.TRACE_WIDTH))
         self.max_steps_per_call = 50_000_000
         rng = np.random.default_rng(seed)
         self.seed = seed
@@ -258,7 +260,8 @@ class Plant:
             status, t, h, ev, out_n, out_next = S.integrate(
                 self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector,
                 self.atol, c, a, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
-                self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats, self.max_steps_per_call)
+                self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats, self.max_steps_per_call,
+                self.trace)
             self.t = t
             self.h = h
             self._fsal = status == S.STATUS_REACHED
