@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .integrate.tableaus import METHODS
 from .metrics import drop_summary, max_temperature_rise
 from .params import ParameterError, load_parameters
 
@@ -137,7 +138,8 @@ def build_parser():
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override one parameter, e.g. --set contact.mu_dynamic=0.05 (repeatable)")
     ap.add_argument("--rtol", type=float, default=None, help="integrator relative tolerance")
-    ap.add_argument("--method", choices=("DOPRI5", "BS3"), default=None, help="Runge-Kutta pair")
+    ap.add_argument("--method", choices=tuple(METHODS), type=str.upper, default=None,
+                    help="integration method (default: simulation.method of the parameter file)")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the JSON summary")
     ap.add_argument("--save", type=Path, default=None, metavar="PATH", help="write time histories (npz)")
     ap.add_argument("--ensemble", type=int, default=0, metavar="N",

@@ -71,11 +71,16 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 5.0
 
 
+DENSE_SHAMPINE = 0   # y0 + h sum_s (sum_d dense[s, d] theta^(d+1)) k_s (DOPRI5)
+DENSE_HERMITE = 1    # cubic Hermite on y0, y1, f0 = k[0], f1 = k[n_stages - 1]
+DENSE_DOP853 = 2     # Hairer's 7th-order interpolant: three extra stages, coefficients in ``fd``
+
+
 @njit(cache=True, error_model="numpy")
-def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
-    """State at t0 + theta*h from the step's stages (Shampine) or cubic Hermite (BS3)."""
+def _dense(theta, h, y0, y1, k, n_stages, kind, dense, fd, out):
+    """State at t0 + theta*h from the step's stages, by the method's continuous extension."""
     n = y0.shape[0]
-    if hermite:
+    if kind == DENSE_HERMITE:
         t2 = theta * theta
         t3 = t2 * theta
         h00 = 2 * t3 - 3 * t2 + 1
@@ -85,6 +90,17 @@ def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
         last = n_stages - 1   # FSAL stage = f(t1, y1)
         for i in range(n):
             out[i] = h00 * y0[i] + h01 * y1[i] + h * (h10 * k[0, i] + h11 * k[last, i])
+    elif kind == DENSE_DOP853:
+        # y0 + th (F0 + (1-th)(F1 + th (F2 + (1-th)(F3 + th (F4 + (1-th)(F5 + th F6))))))
+        u = 1.0 - theta
+        for i in range(n):
+            v = fd[6, i] * theta + fd[5, i]
+            v = v * u + fd[4, i]
+            v = v * theta + fd[3, i]
+            v = v * u + fd[2, i]
+            v = v * theta + fd[1, i]
+            v = v * u + fd[0, i]
+            out[i] = y0[i] + theta * v
     else:
         t2 = theta * theta
         t3 = t2 * theta
@@ -96,6 +112,41 @@ def _dense(theta, h, y0, y1, k, n_stages, dense, hermite, out):
             if w != 0.0:
                 for i in range(n):
                     out[i] += w * k[s, i]
+
+
+@njit(cache=True, error_model="numpy")
+def _prepare_dop853(t, h, y0, y1, k, n_stages, extra_a, extra_c, extra_d, p, u, mode, ystage, ftmp, auxtmp,
+                    work, stats, fd):
+    """Three extra stages of DOP853 (rows n_stages.. of k) and the interpolant's coefficients fd."""
+    n = y0.shape[0]
+    n_extra = extra_c.shape[0]
+    for r in range(n_extra):
+        s = n_stages + r
+        for i in range(n):
+            ystage[i] = y0[i]
+        for j in range(s):
+            coef = h * extra_a[r, j]
+            if coef != 0.0:
+                for i in range(n):
+                    ystage[i] += coef * k[j, i]
+        derivative(t + extra_c[r] * h, ystage, p, u, mode, ftmp, auxtmp, work)
+        for i in range(n):
+            k[s, i] = ftmp[i]
+    stats[STAT_RHS] += n_extra
+    last = n_stages - 1
+    for i in range(n):
+        dy = y1[i] - y0[i]
+        fd[0, i] = dy
+        fd[1, i] = h * k[0, i] - dy
+        fd[2, i] = 2.0 * dy - h * (k[last, i] + k[0, i])
+    for r in range(extra_d.shape[0]):
+        for i in range(n):
+            fd[3 + r, i] = 0.0
+        for s in range(n_stages + n_extra):
+            coef = h * extra_d[r, s]
+            if coef != 0.0:
+                for i in range(n):
+                    fd[3 + r, i] += coef * k[s, i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -138,9 +189,9 @@ def _trace_step(trace, stats, t, h, norm, accepted, err, y0, y1, rtol, atol, mod
 
 
 @njit(cache=True, error_model="numpy")
-def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytmp, ftmp, aux, g,
+def _event_at(theta, t0, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, ytmp, ftmp, aux, g,
               work, stats, which):
-    _dense(theta, h, y0, y1, k, n_stages, dense, hermite, ytmp)
+    _dense(theta, h, y0, y1, k, n_stages, kind, dense, fd, ytmp)
     derivative(t0 + theta * h, ytmp, p, u, mode, ftmp, aux, work)
     stats[STAT_RHS] += 1
     event_values(ytmp, p, mode, aux, g)
@@ -148,15 +199,76 @@ def _event_at(theta, t0, h, y0, y1, k, n_stages, dense, hermite, p, u, mode, ytm
 
 
 @njit(cache=True, error_model="numpy")
-def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, err_order,
-              hermite, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
+def locate_events(t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, g0, g1, ytmp, ftmp, auxtmp, gtmp,
+                  work, stats):
+    """First event in (t, t + h]: a function >= 0 at the start and < 0 at the end of the step,
+    its root bracketed by Illinois false position on the step's interpolant (the located theta is
+    on the < 0 side). Returns (event index or -1, theta)."""
+    first = -1
+    theta_event = 2.0
+    for ev in range(g0.shape[0]):
+        if g0[ev] >= 0.0 and g1[ev] < 0.0:
+            lo = 0.0
+            hi = 1.0
+            glo = g0[ev]
+            ghi = g1[ev]
+            side = 0
+            for _ in range(60):
+                theta = (lo * ghi - hi * glo) / (ghi - glo)
+                if not (lo < theta < hi):
+                    theta = 0.5 * (lo + hi)
+                gm = _event_at(theta, t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode,
+                               ytmp, ftmp, auxtmp, gtmp, work, stats, ev)
+                if gm >= 0.0:
+                    lo = theta
+                    glo = gm
+                    if side == -1:
+                        ghi *= 0.5
+                    side = -1
+                else:
+                    hi = theta
+                    ghi = gm
+                    if side == 1:
+                        glo *= 0.5
+                    side = 1
+                if (hi - lo) * h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), 1e-3) or (hi - lo) < 1e-12:
+                    break
+            if hi < theta_event:
+                theta_event = hi
+                first = ev
+    return first, theta_event
+
+
+@njit(cache=True, error_model="numpy")
+def write_outputs(t, h, t_stop, y0, y1, k, n_stages, kind, dense, fd, out_dt, out_next, out_t, out_y, out_n,
+                  ytmp):
+    """Output rows on the grid inside (t, t_stop] from the interpolant. Returns (out_n, out_next)."""
+    n = y0.shape[0]
+    out_cap = out_t.shape[0]
+    while out_next <= t_stop and out_n < out_cap:
+        theta = (out_next - t) / h
+        _dense(theta, h, y0, y1, k, n_stages, kind, dense, fd, ytmp)
+        out_t[out_n] = out_next
+        for i in range(n):
+            out_y[out_n, i] = ytmp[i]
+        out_n += 1
+        out_next += out_dt
+    return out_n, out_next
+
+
+@njit(cache=True, error_model="numpy")
+def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, e2, dense_kind, dense, extra_a, extra_c, extra_d,
+              n_stages, err_order, f0, aux0, fsal_valid, h_max, out_dt, out_next, out_t, out_y, out_n,
               stats, max_steps, trace):
     """Advance y (in place) from t towards t_end. Returns (status, t, h, event, out_n, out_next).
 
-    ``rtol`` and ``atol`` are per-component arrays (see the module docstring).
-
     The pairs are FSAL: the last row of ``a`` holds the propagated weights, so the last stage is
-    the new solution and no separate weight vector is needed.
+    the new solution and no separate weight vector is needed (a pair that is not FSAL gets that
+    row appended: the evaluation at the new solution is the next step's first stage).
+    Error estimate err = h sum e_s k_s; with a second estimator ``e2`` (DOP853's 3rd-order one;
+    length 0: none) the norm is ||err||^2 / sqrt(||err||^2 + 0.01 ||err2||^2) (Hairer).
+    ``dense_kind``: DENSE_*; ``extra_*``: DOP853's extra stages and interpolant (else empty).
+    ``rtol`` and ``atol`` are per-component arrays (see the module docstring).
 
     ``f0``/``aux0`` hold f(t, y) and its outputs when ``fsal_valid`` (else recomputed).
     Output rows (``out_t[i]``, ``out_y[i]``) are written at ``out_next``, ``out_next + out_dt``, ...
@@ -165,13 +277,16 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
     (a 0-row array: no trace).
     """
     n = y.shape[0]
-    k = np.empty((n_stages, n))
+    n_extra = extra_c.shape[0]
+    k = np.empty((n_stages + n_extra, n))
+    fd = np.empty((7 if n_extra else 0, n))
     ystage = np.empty(n)
     ynew = np.empty(n)
     fnew = np.empty(n)
     auxnew = np.empty(aux0.shape[0])
     ytmp = np.empty(n)
     errvec = np.empty(n)
+    err2vec = np.empty(n)
     ftmp = np.empty(n)
     auxtmp = np.empty(aux0.shape[0])
     g0 = np.empty(L.N_EVENT)
@@ -179,6 +294,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
     gtmp = np.empty(L.N_EVENT)
     work = np.zeros(WORK_SIZE)
     out_cap = out_t.shape[0]
+    two_estimators = e2.shape[0] > 0
 
     if not fsal_valid:
         derivative(t, y, p, u, mode, f0, aux0, work)
@@ -243,6 +359,18 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
                 for i in range(n):
                     errvec[i] += coef * k[s, i]
         norm = error_norm(errvec, y, ynew, rtol, atol)
+        if two_estimators and math.isfinite(norm):
+            for i in range(n):
+                err2vec[i] = 0.0
+            for s in range(n_stages):
+                coef = h * e2[s]
+                if coef != 0.0:
+                    for i in range(n):
+                        err2vec[i] += coef * k[s, i]
+            norm3 = error_norm(err2vec, y, ynew, rtol, atol)
+            n5 = norm * norm
+            denom = n5 + 0.01 * norm3 * norm3
+            norm = n5 / math.sqrt(denom) if denom > 0.0 else 0.0
         if not math.isfinite(norm):
             if h <= h_min:
                 return STATUS_NONFINITE, t, h, -1, out_n, out_next
@@ -266,54 +394,24 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, dense, n_stages, 
         stats[STAT_ACCEPTED] += 1
         steps += 1
         event_values(ynew, p, mode, auxnew, g1)
-        first = -1
-        theta_event = 2.0
-        for ev in range(L.N_EVENT):
-            if g0[ev] >= 0.0 and g1[ev] < 0.0:
-                # Illinois false position on theta: g >= 0 at lo, g < 0 at hi
-                lo = 0.0
-                hi = 1.0
-                glo = g0[ev]
-                ghi = g1[ev]
-                side = 0
-                for _ in range(60):
-                    theta = (lo * ghi - hi * glo) / (ghi - glo)
-                    if not (lo < theta < hi):
-                        theta = 0.5 * (lo + hi)
-                    gm = _event_at(theta, t, h, y, ynew, k, n_stages, dense, hermite, p, u, mode,
-                                   ytmp, ftmp, auxtmp, gtmp, work, stats, ev)
-                    if gm >= 0.0:
-                        lo = theta
-                        glo = gm
-                        if side == -1:
-                            ghi *= 0.5
-                        side = -1
-                    else:
-                        hi = theta
-                        ghi = gm
-                        if side == 1:
-                            glo *= 0.5
-                        side = 1
-                    if (hi - lo) * h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), 1e-3) or (hi - lo) < 1e-12:
-                        break
-                if hi < theta_event:
-                    theta_event = hi
-                    first = ev
+        if n_extra:
+            need_dense = out_dt > 0.0 and out_next <= t + h and out_n < out_cap
+            for ev in range(L.N_EVENT):
+                if g0[ev] >= 0.0 and g1[ev] < 0.0:
+                    need_dense = True
+            if need_dense:
+                _prepare_dop853(t, h, y, ynew, k, n_stages, extra_a, extra_c, extra_d, p, u, mode, ystage, ftmp,
+                                auxtmp, work, stats, fd)
+        first, theta_event = locate_events(t, h, y, ynew, k, n_stages, dense_kind, dense, fd, p, u, mode, g0, g1,
+                                           ytmp, ftmp, auxtmp, gtmp, work, stats)
 
         t_stop = t + h if first < 0 else t + theta_event * h
-        # outputs on the grid inside (t, t_stop]
         if out_dt > 0.0:
-            while out_next <= t_stop and out_n < out_cap:
-                theta = (out_next - t) / h
-                _dense(theta, h, y, ynew, k, n_stages, dense, hermite, ytmp)
-                out_t[out_n] = out_next
-                for i in range(n):
-                    out_y[out_n, i] = ytmp[i]
-                out_n += 1
-                out_next += out_dt
+            out_n, out_next = write_outputs(t, h, t_stop, y, ynew, k, n_stages, dense_kind, dense, fd, out_dt,
+                                            out_next, out_t, out_y, out_n, ytmp)
 
         if first >= 0:
-            _dense(theta_event, h, y, ynew, k, n_stages, dense, hermite, ytmp)
+            _dense(theta_event, h, y, ynew, k, n_stages, dense_kind, dense, fd, ytmp)
             for i in range(n):
                 y[i] = ytmp[i]
             stats[STAT_EVENTS] += 1

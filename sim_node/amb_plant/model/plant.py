@@ -22,10 +22,16 @@ from ..elements.amb import MagneticBearing
 from ..elements.hertz import bearing_layer
 from ..elements.laws import contact_potential
 from ..integrate import stepper as S
-from ..integrate.tableaus import method_id, tableau
+from ..integrate.rosenbrock import integrate_rosw, race_block_indices
+from ..integrate.tableaus import (EXPLICIT, METHOD_DOPRI5, METHOD_HYBRID, METHOD_ROS34PW2, explicit_pair, method_id,
+                                  rosenbrock_w)
 from . import layout as L
 
 CATCHERS = ("ddcb", "sdcb")
+
+#: Accepted steps a Rosenbrock-W matrix (the races' block Jacobian) is kept (also refreshed after a
+#: rejection and at every advance call).
+JACOBIAN_AGE_LIMIT = 10
 
 #: Relaxation time of the stick constraint (s): a drift of the slip velocity in stick decays
 #: with this time constant. Far below the contact times (~0.1 ms) it changes no physics.
@@ -180,7 +186,8 @@ class Plant:
     seed : seeds the unknowns of the paper, the initial cage angles (uniform in a ball pitch)
     rtol : relative tolerance (default ``params.simulation.rtol``); atol = rtol * state scale,
         angles absolute only (:func:`relative_tolerances`)
-    method : 'DOPRI5' or 'BS3' (default ``params.simulation.method``)
+    method : a name of :data:`amb_plant.integrate.tableaus.METHODS` (default
+        ``params.simulation.method``)
     """
 
     def __init__(self, params, catcher: str = "ddcb", seed: int | None = 0, rtol: float | None = None,
@@ -193,9 +200,16 @@ class Plant:
             raise ValueError(f"rtol = {self.rtol!r} is out of range: accepted [1e-13, 1e-2]")
         self.atol = self.rtol * state_scales(params)
         self.rtol_vector = relative_tolerances(self.rtol)
-        self.method = method or params.simulation.method
-        c, a, _, e, order, dense = tableau(method_id(self.method))
-        self._tab = (c, a, e, dense, len(c), order, dense.shape[0] == 0)
+        self.method = (method or params.simulation.method).upper()
+        mid = method_id(self.method)
+        # the explicit pair (DOPRI5 in the hybrid) and the Rosenbrock-W method, as each applies
+        self._pair = explicit_pair(mid if mid in EXPLICIT else METHOD_DOPRI5)
+        self._rosw = rosenbrock_w(METHOD_ROS34PW2) if mid in (METHOD_ROS34PW2, METHOD_HYBRID) else None
+        self._method_id = mid
+        self._block = race_block_indices()
+        self._delta = 1e-7 * state_scales(params)
+        self._h_other = None         # hybrid: the step size of the method not in use
+        self._using_rosw = False
         self.y = np.zeros(L.N_STATE)
         self.t = 0.0
         self.h = 1e-6
@@ -248,7 +262,6 @@ class Plant:
         Raises :class:`PlantError` when the integrator cannot proceed; the state then is the
         last good one, at ``self.t``.
         """
-        c, a, e, dense, n_stages, order, hermite = self._tab
         if recorder is not None:
             out_dt, out_t, out_y = recorder.dt, recorder.buf_t, recorder.buf_y
         else:
@@ -257,11 +270,7 @@ class Plant:
         while self.t < t_end:
             if recorder is not None:
                 out_n, out_next = recorder.n, recorder.next_time
-            status, t, h, ev, out_n, out_next = S.integrate(
-                self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector,
-                self.atol, c, a, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
-                self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats, self.max_steps_per_call,
-                self.trace)
+            status, t, h, ev, out_n, out_next = self._integrate(t_end, out_dt, out_next, out_t, out_y, out_n)
             self.t = t
             self.h = h
             self._fsal = status == S.STATUS_REACHED
@@ -281,6 +290,35 @@ class Plant:
                                  f" (h = {h:.3e} s)", self.t)
         if recorder is not None:
             recorder.flush(self)
+
+    def _uses_rosw(self) -> bool:
+        if self._method_id == METHOD_HYBRID:
+            return bool(np.all(self.mode == L.MODE_FREE))
+        return self._method_id == METHOD_ROS34PW2
+
+    def _integrate(self, t_end, out_dt, out_next, out_t, out_y, out_n):
+        """One call of the stepper that applies (the hybrid switches at contact-mode changes,
+        each method keeping its own step size)."""
+        rosw = self._uses_rosw()
+        if rosw != self._using_rosw:
+            if self._h_other is not None:
+                self.h, self._h_other = self._h_other, self.h
+            else:
+                self._h_other = self.h
+            self._using_rosw = rosw
+        if rosw:
+            m = self._rosw
+            return integrate_rosw(
+                self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector, self.atol, m.gamma,
+                m.alpha, m.gammas, m.b, m.b_hat, m.order, self._block, self._delta, JACOBIAN_AGE_LIMIT, self._f0,
+                self._aux0, self._fsal, self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats,
+                self.max_steps_per_call, self.trace)
+        m = self._pair
+        return S.integrate(
+            self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector, self.atol, m.c, m.a, m.e,
+            m.e2, m.dense_kind, m.dense, m.extra_a, m.extra_c, m.extra_d, m.n_stages, m.order, self._f0,
+            self._aux0, self._fsal, self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats,
+            self.max_steps_per_call, self.trace)
 
     # ---- discrete part: contact modes ---------------------------------------------------
     def outputs(self) -> np.ndarray:

@@ -116,7 +116,8 @@ _SPECS: tuple[_Spec, ...] = (
        "", True),
     # simulation
     _f("simulation.relative_tolerance", "simulation.rtol", 1.0, 1e-13, 1e-2, ""),
-    _Spec("simulation.method", "simulation.method", 1.0, 0, 0, "", kind="choice", choices=("DOPRI5", "BS3")),
+    _Spec("simulation.method", "simulation.method", 1.0, 0, 0, "", kind="choice",
+          choices=("DOPRI5", "BS3", "DOP853", "VERNER65", "ROS34PW2", "HYBRID")),   # integrate.tableaus.METHODS
     _f("simulation.output_rate_hz", "simulation.output_rate", 1.0, 1e2, 1e7, "Hz", True),
     _f("simulation.levitation_s", "simulation.levitation", 1.0, 0.0, 100.0, "s", True),
 )
