@@ -104,12 +104,28 @@ def scipy_drive(plant, duration, method):
         ev.direction = -1
         return ev
     events = [make_event(i) for i in range(L.N_EVENT)]
+    options = {}
+    if method in ("BDF", "Radau"):
+        # the implicit solvers get the central-difference Jacobian of the compiled rhs (their own
+        # forward differences step into the Hertz laws' kinks and return non-finite entries)
+        from amb_plant.integrate.jacobian import fd_jacobian
+        from amb_plant.model.plant import state_scales
+        delta = 1e-7 * state_scales(plant.params)
+        jmat = np.empty((L.N_STATE, L.N_STATE))
+
+        def jac(t, y):
+            counter[0] += fd_jacobian(t, y, p, u, plant.mode, delta, jmat)
+            return jmat.copy()
+        options["jac"] = jac
     t, t_end = plant.t, plant.t + duration
     n_events = 0
     w = time.perf_counter()
     while t < t_end:
-        sol = solve_ivp(fun, (t, t_end), plant.y, method=method, rtol=np.maximum(plant.rtol_vector, 1e-13),
-                        atol=plant.atol, events=events)
+        # the explicit and LSODA solvers take the per-component rtol (angles absolute); BDF and
+        # Radau need a scalar one (their Newton tolerance derives from it)
+        rtol = plant.rtol if method in ("BDF", "Radau") else np.maximum(plant.rtol_vector, 1e-13)
+        sol = solve_ivp(fun, (t, t_end), plant.y, method=method, rtol=rtol, atol=plant.atol, events=events,
+                        **options)
         if sol.status == -1:
             raise RuntimeError(sol.message)
         t = sol.t[-1]

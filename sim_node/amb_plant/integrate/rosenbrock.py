@@ -35,7 +35,7 @@ from ..model import layout as L
 from ..model.rhs import WORK_SIZE, derivative, event_values
 from .stepper import (DENSE_HERMITE, MAX_FACTOR, MIN_FACTOR, SAFETY, STAT_ACCEPTED, STAT_EVENTS, STAT_REJECTED,
                       STAT_RHS, STATUS_EVENT, STATUS_MAX_STEPS, STATUS_NONFINITE, STATUS_OUTPUT_FULL,
-                      STATUS_REACHED, STATUS_STEP_UNDERFLOW, _dense, _trace_step, error_norm, locate_events,
+                      STATUS_REACHED, STATUS_STEP_UNDERFLOW, interpolate, _trace_step, error_norm, locate_events,
                       write_outputs)
 
 #: Offsets (in a catcher-bearing block) of the implicit states: inner race x, y, vx, vy, then the
@@ -296,7 +296,7 @@ def integrate_rosw(t, t_end, y, h, p, u, mode, rtol, atol, gamma, alpha, gammas,
             out_n, out_next = write_outputs(t, h, t_stop, y, ynew, kh, 2, DENSE_HERMITE, no_dense, no_fd, out_dt,
                                             out_next, out_t, out_y, out_n, ytmp)
         if first >= 0:
-            _dense(theta_event, h, y, ynew, kh, 2, DENSE_HERMITE, no_dense, no_fd, ytmp)
+            interpolate(theta_event, h, y, ynew, kh, 2, DENSE_HERMITE, no_dense, no_fd, ytmp)
             for i in range(n):
                 y[i] = ytmp[i]
             stats[STAT_EVENTS] += 1

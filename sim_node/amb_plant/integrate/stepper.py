@@ -77,7 +77,7 @@ DENSE_DOP853 = 2     # Hairer's 7th-order interpolant: three extra stages, coeff
 
 
 @njit(cache=True, error_model="numpy")
-def _dense(theta, h, y0, y1, k, n_stages, kind, dense, fd, out):
+def interpolate(theta, h, y0, y1, k, n_stages, kind, dense, fd, out):
     """State at t0 + theta*h from the step's stages, by the method's continuous extension."""
     n = y0.shape[0]
     if kind == DENSE_HERMITE:
@@ -133,6 +133,14 @@ def _prepare_dop853(t, h, y0, y1, k, n_stages, extra_a, extra_c, extra_d, p, u, 
         for i in range(n):
             k[s, i] = ftmp[i]
     stats[STAT_RHS] += n_extra
+    dop853_coefficients(h, y0, y1, k, n_stages, extra_d, fd)
+
+
+@njit(cache=True, error_model="numpy")
+def dop853_coefficients(h, y0, y1, k, n_stages, extra_d, fd):
+    """Coefficient vectors F0..F6 of DOP853's interpolant from the step (k: the n_stages stages,
+    the last one f(y1), then the extra stages)."""
+    n = y0.shape[0]
     last = n_stages - 1
     for i in range(n):
         dy = y1[i] - y0[i]
@@ -142,7 +150,7 @@ def _prepare_dop853(t, h, y0, y1, k, n_stages, extra_a, extra_c, extra_d, p, u, 
     for r in range(extra_d.shape[0]):
         for i in range(n):
             fd[3 + r, i] = 0.0
-        for s in range(n_stages + n_extra):
+        for s in range(extra_d.shape[1]):
             coef = h * extra_d[r, s]
             if coef != 0.0:
                 for i in range(n):
@@ -191,7 +199,7 @@ def _trace_step(trace, stats, t, h, norm, accepted, err, y0, y1, rtol, atol, mod
 @njit(cache=True, error_model="numpy")
 def _event_at(theta, t0, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, ytmp, ftmp, aux, g,
               work, stats, which):
-    _dense(theta, h, y0, y1, k, n_stages, kind, dense, fd, ytmp)
+    interpolate(theta, h, y0, y1, k, n_stages, kind, dense, fd, ytmp)
     derivative(t0 + theta * h, ytmp, p, u, mode, ftmp, aux, work)
     stats[STAT_RHS] += 1
     event_values(ytmp, p, mode, aux, g)
@@ -247,7 +255,7 @@ def write_outputs(t, h, t_stop, y0, y1, k, n_stages, kind, dense, fd, out_dt, ou
     out_cap = out_t.shape[0]
     while out_next <= t_stop and out_n < out_cap:
         theta = (out_next - t) / h
-        _dense(theta, h, y0, y1, k, n_stages, kind, dense, fd, ytmp)
+        interpolate(theta, h, y0, y1, k, n_stages, kind, dense, fd, ytmp)
         out_t[out_n] = out_next
         for i in range(n):
             out_y[out_n, i] = ytmp[i]
@@ -411,7 +419,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, e2, dense_kind, d
                                             out_next, out_t, out_y, out_n, ytmp)
 
         if first >= 0:
-            _dense(theta_event, h, y, ynew, k, n_stages, dense_kind, dense, fd, ytmp)
+            interpolate(theta_event, h, y, ynew, k, n_stages, dense_kind, dense, fd, ytmp)
             for i in range(n):
                 y[i] = ytmp[i]
             stats[STAT_EVENTS] += 1
