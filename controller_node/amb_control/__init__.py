@@ -9,8 +9,9 @@ G_c -> amplifier G_a with saturation -> control current i_c (A). The power relay
 switches of eq. 6) cuts the amplifier: by default at the first sample after the rotor's mass
 centre passes the lowest point of its orbit, as in the paper.
 """
+from . import pid_compiled
 from .pid import DiscretePid, PidGains
 from .preload import static_control_current
 from .relay import PowerRelay, lowest_point_projection
 
-__all__ = ["DiscretePid", "PidGains", "PowerRelay", "lowest_point_projection", "static_control_current"]
+__all__ = ["pid_compiled", "DiscretePid", "PidGains", "PowerRelay", "lowest_point_projection", "static_control_current"]

@@ -10,6 +10,7 @@ gives a fresh cache, an unchanged tree reuses it. Base directory: $NUMBA_CACHE_D
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 from pathlib import Path
 
@@ -22,6 +23,12 @@ def source_hash() -> str:
     for path in sorted(root.rglob("*.py")):
         h.update(path.relative_to(root).as_posix().encode())
         h.update(path.read_bytes())
+    # compiled callees from outside the package (the embedded loop calls amb_control's PID)
+    spec = importlib.util.find_spec("amb_control")
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        for path in sorted(Path(location).glob("*compiled*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
+from amb_control import DiscretePid, PidGains, PowerRelay, pid_compiled, static_control_current
 
 from .model import layout as L
 from .model.plant import Plant, Recorder
@@ -33,6 +33,24 @@ class EmbeddedController:
         self.delay_samples = int(delay_samples)
         self._pending: list[np.ndarray] = []
         self.pid.reset(static_control_current(params))
+
+    #: run stretches of samples in the compiled loop where it applies (see :meth:`can_compile`)
+    compiled = True
+
+    def can_compile(self, plant: Plant) -> bool:
+        """The compiled loop (integrate/levitated.py) covers the energised relay (which has nothing
+        to observe), ideal probes and no transport delay, on an explicit pair."""
+        p = self.probes
+        return (self.compiled and plant.compiled_loop_supported and self.relay.state == "energised"
+                and p.noise_rms == 0.0 and p.alpha == 1.0 and self.delay_samples == 0)
+
+    def run_compiled(self, plant: Plant, k0: int, n_samples: int) -> None:
+        """Samples k0 .. k0 + n - 1 in the compiled loop; the PID object keeps the state."""
+        state = pid_compiled.pack(self.pid)
+        plant.run_embedded_samples(k0, n_samples, self.sample_time, pid_compiled.coefficients(self.pid), state,
+                                   self.probes.sensitivity, self.probes.offset, plant.params.rotor.sensor_offset,
+                                   self.relay.zeta)
+        pid_compiled.unpack(self.pid, state)
 
     def step(self, plant: Plant) -> None:
         """Read the probes at plant.t, compute the command and hold it for one sample."""
@@ -70,6 +88,9 @@ def levitate(plant: Plant, controller: EmbeddedController, duration: float, reco
     ts = controller.sample_time
     n = int(round(duration / ts))
     k0 = int(round(plant.t / ts))
+    if recorder is None and controller.can_compile(plant):
+        controller.run_compiled(plant, k0, n)
+        return
     for k in range(k0, k0 + n):
         controller.step(plant)
         plant.advance((k + 1) * ts, recorder)

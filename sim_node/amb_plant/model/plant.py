@@ -22,6 +22,7 @@ from ..elements.amb import MagneticBearing
 from ..elements.hertz import bearing_layer
 from ..elements.laws import contact_potential
 from ..integrate import stepper as S
+from ..integrate.levitated import levitate_loop
 from ..integrate.rosenbrock import integrate_rosw, race_block_indices
 from ..integrate.tableaus import (EXPLICIT, METHOD_DOPRI5, METHOD_HYBRID, METHOD_ROS34PW2, explicit_pair, method_id,
                                   rosenbrock_w)
@@ -319,6 +320,46 @@ class Plant:
             m.e2, m.dense_kind, m.dense, m.extra_a, m.extra_c, m.extra_d, m.n_stages, m.order, self._f0,
             self._aux0, self._fsal, self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats,
             self.max_steps_per_call, self.trace)
+
+    @property
+    def compiled_loop_supported(self) -> bool:
+        """The compiled embedded loop (:meth:`run_embedded_samples`) drives explicit pairs only."""
+        return self._method_id in EXPLICIT
+
+    def run_embedded_samples(self, k0, n_samples, sample_time, pid_coef, pid_state, probe_gain, probe_offset,
+                             sensor_offset, zeta) -> None:
+        """Control samples k0 .. k0 + n - 1 of the embedded loop compiled (integrate/levitated.py):
+        ideal probes at z = -+``sensor_offset`` (gain V/m, offset m), the PID of
+        ``amb_control.pid_compiled`` (``pid_state`` updated in place), power switches ``zeta``
+        held. Events and stepper failures are handled as in :meth:`advance`. No recorder (a
+        recorder's rows take the inputs at their flush, so the Python loop flushes every sample)."""
+        if not self.compiled_loop_supported:
+            raise ValueError(f"method = {self.method!r}: the compiled embedded loop runs the explicit pairs only")
+        zeta = np.asarray(zeta, dtype=float)
+        if not np.array_equal(zeta, self.u[4:]):
+            self.u[4:] = zeta
+            self._fsal = False
+        m = self._pair
+        volts = np.empty(4)
+        current = np.empty(4)
+        k, end = int(k0), int(k0) + int(n_samples)
+        while k < end:
+            status, kk, t, h, ev, _, _, fsal = levitate_loop(
+                k, end - k, sample_time, self.t, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector,
+                self.atol, m.c, m.a, m.e, m.e2, m.dense_kind, m.dense, m.extra_a, m.extra_c, m.extra_d, m.n_stages,
+                m.order, self._f0, self._aux0, self._fsal, self.h_max, 0.0, 0.0, _NO_T, _NO_Y, 0, self.stats,
+                self.max_steps_per_call, self.trace, pid_coef, pid_state, probe_gain, probe_offset, sensor_offset,
+                volts, current)
+            self.t, self.h, self._fsal = t, h, fsal
+            if status == S.STATUS_REACHED:
+                return
+            if status == S.STATUS_EVENT:
+                self._handle_event(ev)
+            else:
+                raise PlantError(f"integration stopped at t = {self.t:.9f} s: {S.STATUS_TEXT[status]}"
+                                 f" (h = {h:.3e} s)", self.t)
+            self.advance((kk + 1) * sample_time)      # the rest of sample kk, its command held
+            k = kk + 1
 
     # ---- discrete part: contact modes ---------------------------------------------------
     def outputs(self) -> np.ndarray:
