@@ -1,8 +1,10 @@
 """Adaptive embedded Runge-Kutta stepper with event location, compiled with the model.
 
-In the spirit of ``scipy.integrate._ivp``: one explicit pair (tableau in :mod:`.tableaus`),
-a mixed error test, the elementary step-size law, dense output, and events located on the
-interpolant. It differs from ``solve_ivp`` where the bench needs it:
+In the spirit of ``scipy.integrate._ivp``: one explicit pair per call (DOPRI5, BS3, DOP853,
+VERNER65: coefficients in :mod:`.tableaus`), a mixed error test, the elementary step-size law,
+dense output (Shampine, cubic Hermite or DOP853's 7th-order interpolant), and events located on
+the interpolant. The linearly implicit method (:mod:`.rosenbrock`) shares the event location,
+grid output and error norm. It differs from ``solve_ivp`` where the bench needs it:
 
 * it *advances to a requested time* and returns, keeping the step size, so the ROS node can
   step it sample by sample (zero-order-hold inputs) at no extra cost;
@@ -206,6 +208,53 @@ def _event_at(theta, t0, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, yt
     return g[which]
 
 
+#: interior points of every accepted step at which the contact functions are checked
+N_GRAZE_SAMPLES = 3
+
+
+@njit(cache=True, error_model="numpy")
+def _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, i):
+    """Component i of the interpolant at theta (the same formulas as :func:`interpolate`)."""
+    if kind == DENSE_HERMITE:
+        t2 = theta * theta
+        t3 = t2 * theta
+        return ((2 * t3 - 3 * t2 + 1) * y0[i] + (-2 * t3 + 3 * t2) * y1[i]
+                + h * ((t3 - 2 * t2 + theta) * k[0, i] + (t3 - t2) * k[n_stages - 1, i]))
+    if kind == DENSE_DOP853:
+        u = 1.0 - theta
+        v = fd[6, i] * theta + fd[5, i]
+        v = v * u + fd[4, i]
+        v = v * theta + fd[3, i]
+        v = v * u + fd[2, i]
+        v = v * theta + fd[1, i]
+        v = v * u + fd[0, i]
+        return y0[i] + theta * v
+    t2 = theta * theta
+    t3 = t2 * theta
+    t4 = t3 * theta
+    out = y0[i]
+    for s in range(n_stages):
+        w = h * (dense[s, 0] * theta + dense[s, 1] * t2 + dense[s, 2] * t3 + dense[s, 3] * t4)
+        if w != 0.0:
+            out += w * k[s, i]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _penetration_on_interpolant(theta, h, y0, y1, k, n_stages, kind, dense, fd, p, cb):
+    """Journal / inner race penetration of catcher bearing cb at theta: journal centre
+    (x + z theta_y, y - z theta_x) at z = -+l_b minus the race centre, minus the clearance (eq. 11)."""
+    z = -p[L.P_CB_OFFSET] if cb == 0 else p[L.P_CB_OFFSET]
+    b = L.ROTOR_SIZE + cb * L.CB_SIZE
+    xj = (_component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.X)
+          + z * _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.TILT_Y))
+    yj = (_component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.Y)
+          - z * _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.TILT_X))
+    dx = xj - _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, b + L.CB_INNER_X)
+    dy = yj - _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, b + L.CB_INNER_Y)
+    return math.sqrt(dx * dx + dy * dy) - p[L.P_RADIAL_CLEARANCE]
+
+
 @njit(cache=True, error_model="numpy")
 def locate_events(t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, g0, g1, ytmp, ftmp, auxtmp, gtmp,
                   work, stats):
@@ -215,11 +264,28 @@ def locate_events(t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, g0, g1
     first = -1
     theta_event = 2.0
     for ev in range(g0.shape[0]):
-        if g0[ev] >= 0.0 and g1[ev] < 0.0:
+        hi = 1.0
+        ghi = g1[ev]
+        if g0[ev] >= 0.0 and ghi >= 0.0 and ev % 2 == L.EVENT_CONTACT:
+            # a contact function >= 0 at both ends can still dip below 0 inside the step (a grazing
+            # touch-down and lift-off, or a separation and re-contact, within one step): look at
+            # the penetration on the interpolant at interior points (positions only, no rhs)
+            cb = ev // 2
+            sign = -1.0 if mode[cb] == L.MODE_FREE else 1.0
+            for q in range(1, N_GRAZE_SAMPLES + 1):
+                th = q / (N_GRAZE_SAMPLES + 1.0)
+                gq = sign * _penetration_on_interpolant(th, h, y0, y1, k, n_stages, kind, dense, fd, p, cb)
+                if gq < 0.0:
+                    # the event function itself at that point brackets the root
+                    gq = _event_at(th, t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, ytmp, ftmp,
+                                   auxtmp, gtmp, work, stats, ev)
+                    if gq < 0.0:
+                        hi = th
+                        ghi = gq
+                    break
+        if g0[ev] >= 0.0 and ghi < 0.0:
             lo = 0.0
-            hi = 1.0
             glo = g0[ev]
-            ghi = g1[ev]
             side = 0
             for _ in range(60):
                 theta = (lo * ghi - hi * glo) / (ghi - glo)
@@ -402,15 +468,31 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, e2, dense_kind, d
         stats[STAT_ACCEPTED] += 1
         steps += 1
         event_values(ynew, p, mode, auxnew, g1)
+        need_dense = False
         if n_extra:
             need_dense = out_dt > 0.0 and out_next <= t + h and out_n < out_cap
             for ev in range(L.N_EVENT):
                 if g0[ev] >= 0.0 and g1[ev] < 0.0:
                     need_dense = True
+            if not need_dense:
+                # a contact function dipping below 0 inside the step (see locate_events), looked
+                # for on the cubic Hermite interpolant before the extra stages are paid for
+                for cb in range(L.N_CB):
+                    ev = 2 * cb + L.EVENT_CONTACT
+                    if g0[ev] >= 0.0 and g1[ev] >= 0.0:
+                        sign = -1.0 if mode[cb] == L.MODE_FREE else 1.0
+                        for q in range(1, N_GRAZE_SAMPLES + 1):
+                            th = q / (N_GRAZE_SAMPLES + 1.0)
+                            if sign * _penetration_on_interpolant(th, h, y, ynew, k, n_stages, DENSE_HERMITE, dense,
+                                                                  fd, p, cb) < 0.0:
+                                need_dense = True
             if need_dense:
                 _prepare_dop853(t, h, y, ynew, k, n_stages, extra_a, extra_c, extra_d, p, u, mode, ystage, ftmp,
                                 auxtmp, work, stats, fd)
-        first, theta_event = locate_events(t, h, y, ynew, k, n_stages, dense_kind, dense, fd, p, u, mode, g0, g1,
+        kind_now = dense_kind
+        if n_extra and not need_dense:
+            kind_now = DENSE_HERMITE      # DOP853 without its extra stages: nothing to locate or write
+        first, theta_event = locate_events(t, h, y, ynew, k, n_stages, kind_now, dense, fd, p, u, mode, g0, g1,
                                            ytmp, ftmp, auxtmp, gtmp, work, stats)
 
         t_stop = t + h if first < 0 else t + theta_event * h
