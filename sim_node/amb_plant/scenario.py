@@ -84,11 +84,12 @@ class DropResult:
 
 
 def levitate(plant: Plant, controller: EmbeddedController, duration: float, recorder=None) -> None:
-    """Run the closed loop for ``duration`` seconds, one controller sample per advance."""
+    """Run the closed loop for ``duration`` seconds, one controller sample per advance (compiled
+    where :meth:`EmbeddedController.can_compile` allows: the same arithmetic, see integrate/levitated.py)."""
     ts = controller.sample_time
     n = int(round(duration / ts))
     k0 = int(round(plant.t / ts))
-    if recorder is None and controller.can_compile(plant):
+    if recorder is None and isinstance(controller, EmbeddedController) and controller.can_compile(plant):
         controller.run_compiled(plant, k0, n)
         return
     for k in range(k0, k0 + n):
