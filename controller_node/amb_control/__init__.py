@@ -10,11 +10,13 @@ switches of eq. 6) cuts the amplifier: by default at the first sample at or afte
 of the orbit, found on the synchronous component of the probe signal (``controller.cut_reference``:
 the probe centre, as the paper's simulation, or the barycentre).
 """
+from . import pid_compiled
 from .pid import DiscretePid, PidGains
 from .preload import static_control_current
 from .relay import (CUT_REFERENCES, BearingConstants, PowerRelay, bearing_dynamic_stiffness,
                     lowest_point_projection, mass_centre_lead)
 from .synchronous import SynchronousFit
 
-__all__ = ["DiscretePid", "PidGains", "PowerRelay", "BearingConstants", "CUT_REFERENCES", "SynchronousFit",
-           "bearing_dynamic_stiffness", "lowest_point_projection", "mass_centre_lead", "static_control_current"]
+__all__ = ["pid_compiled", "DiscretePid", "PidGains", "PowerRelay", "BearingConstants", "CUT_REFERENCES",
+           "SynchronousFit", "bearing_dynamic_stiffness", "lowest_point_projection", "mass_centre_lead",
+           "static_control_current"]

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
+from amb_control import DiscretePid, PidGains, PowerRelay, pid_compiled, static_control_current
 from amb_control.relay import LOCK_PATIENCE_REVOLUTIONS
 from amb_control.lti import LtiController
 
@@ -50,6 +50,33 @@ class EmbeddedController:
         self.static_current = static_control_current(params)
         self.law.reset(self.static_current)
         self.amplifier.reset(self.static_current)
+
+    #: run stretches of samples in the compiled loop where it applies (see :meth:`can_compile`)
+    compiled = True
+
+    def can_compile(self, plant: Plant) -> bool:
+        """The compiled loop (integrate/levitated.py) covers the paper's PID with the energised relay,
+        ideal probes, an ideal current amplifier and no transport delay, on an explicit pair. (The
+        relay's synchronous fit is fed again by :func:`levitate` for the last revolutions before
+        a cut can be requested.)"""
+        p = self.probes
+        return (self.compiled and plant.compiled_loop_supported and self.relay.state == "energised"
+                and self.design is None and not self.amplifier.active
+                and p.noise_rms == 0.0 and p.alpha == 1.0 and self.delay_samples == 0)
+
+    def relay_warmup_samples(self) -> int:
+        """Samples the relay's synchronous fit needs before a cut (two revolutions: phase and the
+        running-speed estimate), plus one."""
+        fit = self.relay.fit
+        return 0 if fit is None else 2 * fit.n + 1
+
+    def run_compiled(self, plant: Plant, k0: int, n_samples: int) -> None:
+        """Samples k0 .. k0 + n - 1 in the compiled loop; the PID object keeps the state."""
+        state = pid_compiled.pack(self.pid)
+        plant.run_embedded_samples(k0, n_samples, self.sample_time, pid_compiled.coefficients(self.pid), state,
+                                   self.probes.sensitivity, self.probes.offset, plant.params.rotor.sensor_offset,
+                                   self.relay.zeta)
+        pid_compiled.unpack(self.pid, state)
 
     @property
     def pid(self):
@@ -102,10 +129,18 @@ class DropResult:
 
 
 def levitate(plant: Plant, controller: EmbeddedController, duration: float, recorder=None) -> None:
-    """Run the closed loop for ``duration`` seconds, one controller sample per advance."""
+    """Run the closed loop for ``duration`` seconds, one controller sample per advance (compiled
+    where :meth:`EmbeddedController.can_compile` allows: the same arithmetic, see integrate/levitated.py)."""
     ts = controller.sample_time
     n = int(round(duration / ts))
     k0 = int(round(plant.t / ts))
+    if recorder is None and isinstance(controller, EmbeddedController) and controller.can_compile(plant):
+        # the compiled loop does not feed the relay: its last revolutions run in Python so that the
+        # synchronous fit holds the same samples as in a loop run wholly sample by sample
+        n_compiled = max(n - controller.relay_warmup_samples(), 0)
+        controller.run_compiled(plant, k0, n_compiled)
+        k0 += n_compiled
+        n -= n_compiled
     for k in range(k0, k0 + n):
         controller.step(plant)
         plant.advance((k + 1) * ts, recorder)
