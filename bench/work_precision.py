@@ -69,7 +69,7 @@ def from_cut(cut, method, rtol):
     twin.set_state(cut.y)
     twin.t, twin.h = cut.t, cut.h
     twin.mode[:] = cut.mode
-    twin.set_input(cut.u[:4], cut.u[4:])
+    twin.set_input(cut.u[:4], cut.u[4:8])
     return twin
 
 

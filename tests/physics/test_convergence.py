@@ -3,6 +3,7 @@
 The drop is chaotic (MODEL.md 9), so single runs are compared through ensemble medians over
 seeds: the smooth figures (spin-up times, speed ratio, heat energies, end speed) must move less
 than 2 %, the chaotic ones (peak force, peak radius, orbit angular range) less than 10 %.
+Both may also move by the statistical allowance below.
 
 A median of four seeds is itself uncertain where the figure scatters from seed to seed: the
 smooth figures may also move by up to two standard errors of the difference of the two medians
@@ -49,8 +50,14 @@ def test_smooth_figures_converge(ensembles, medians, key):
 
 
 @pytest.mark.parametrize("key", CHAOTIC)
-def test_chaotic_figures_converge_in_the_median(medians, key):
-    assert medians[1e-7][key] == pytest.approx(medians[1e-6][key], rel=0.10)
+def test_chaotic_figures_converge_in_the_median(ensembles, medians, key):
+    """10 %, or two standard errors of the difference of the medians: the peak contact force is
+    bimodal over seeds (~285 N or ~344 N, depending on which impact is hardest), so a median of
+    four jumps by ~12 % when one seed changes mode between two tolerances."""
+    a, b = medians[1e-6][key], medians[1e-7][key]
+    se = math.hypot(*(_median_standard_error([r[key] for r in ensembles[rtol]]) for rtol in (1e-6, 1e-7)))
+    allowed = max(0.10 * abs(a), 2.0 * se)
+    assert abs(b - a) <= allowed, f"{key}: median {a:.6g} -> {b:.6g}, allowed {allowed:.3g} (2 SE = {2 * se:.3g})"
 
 
 def test_tighter_tolerance_costs_more_steps(medians):

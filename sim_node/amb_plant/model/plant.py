@@ -354,8 +354,9 @@ class Plant:
         if not self.compiled_loop_supported:
             raise ValueError(f"method = {self.method!r}: the compiled embedded loop runs the explicit pairs only")
         zeta = np.asarray(zeta, dtype=float)
-        if not np.array_equal(zeta, self.u[4:]):
-            self.u[4:] = zeta
+        zs = slice(L.U_ZETA, L.U_ZETA + 4)
+        if not np.array_equal(zeta, self.u[zs]):
+            self.u[zs] = zeta
             self._fsal = False
         m = self._pair
         volts = np.empty(4)
