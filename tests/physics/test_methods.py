@@ -244,12 +244,12 @@ def test_method_names():
 # ---- events and stick/slip with every method on a real drop ---------------------------------
 @pytest.mark.parametrize("method", ["BS3", "DOP853", "VERNER65", "ROS34PW2", "HYBRID"])
 def test_contact_modes_agree_with_the_geometry_for_every_method(params, method):
-    """40 ms of a DDCB drop (seed 2: impacts, rolling, stick) at 1 MHz output: no free row with the
+    """45 ms of a DDCB drop (seed 2: impacts, rolling, stick from 41 ms on) at 1 MHz output: no free row with the
     journal inside the race, no contact row outside it (1 pm, see test_contact_invariant.py), the
     same events happen (contact, separation, stick), and the first touch-down is at the same instant
     as with DOPRI5 (to 1 us: it ends a free fall every method resolves)."""
-    run = run_drop(params, "ddcb", seed=2, after_drop=0.04, output_rate=1e6, method=method)
-    ref = run_drop(params, "ddcb", seed=2, after_drop=0.04, output_rate=1e5, method="DOPRI5")
+    run = run_drop(params, "ddcb", seed=2, after_drop=0.045, output_rate=1e6, method=method)
+    ref = run_drop(params, "ddcb", seed=2, after_drop=0.045, output_rate=1e5, method="DOPRI5")
     kinds = {e.kind for e in run.events}
     assert {"contact", "separation", "stick"} <= kinds, kinds
     for side in CB_NAMES:
