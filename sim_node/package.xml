@@ -19,8 +19,12 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <!-- /tf_static with a ROS install (the PyPI wheels have no tf2_msgs: there /amb/frames only) -->
   <exec_depend>tf2_msgs</exec_depend>
+  <!-- amb-bench qualify sets sim_node's excitation parameter (SetParameters) -->
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

@@ -22,10 +22,17 @@ from ..elements.amb import MagneticBearing
 from ..elements.hertz import bearing_layer
 from ..elements.laws import contact_potential
 from ..integrate import stepper as S
-from ..integrate.tableaus import method_id, tableau
+from ..integrate.levitated import levitate_loop
+from ..integrate.rosenbrock import integrate_rosw, race_block_indices
+from ..integrate.tableaus import (EXPLICIT, METHOD_DOPRI5, METHOD_HYBRID, METHOD_ROS34PW2, explicit_pair, method_id,
+                                  rosenbrock_w)
 from . import layout as L
 
 CATCHERS = ("ddcb", "sdcb")
+
+#: Accepted steps a Rosenbrock-W matrix (the races' block Jacobian) is kept (also refreshed after a
+#: rejection and at every advance call).
+JACOBIAN_AGE_LIMIT = 10
 
 #: Relaxation time of the stick constraint (s): a drift of the slip velocity in stick decays
 #: with this time constant. Far below the contact times (~0.1 ms) it changes no physics.
@@ -72,6 +79,12 @@ def pack_parameters(params, catcher: str) -> np.ndarray:
     put("gravity_y", params.gravity.gy)
     put("amb_k_x", magnet.k_x)
     put("amb_k_i", magnet.k_i)
+    put("amb_nonlinear", 1.0 if magnet.force_model == "nonlinear" else 0.0)
+    put("amb_pair_constant", magnet.pair_constant)
+    put("amb_bias_current", magnet.bias_current)
+    put("amb_air_gap", magnet.air_gap)
+    put("amb_saturation_flux", magnet.saturation_flux_density)
+    put("amb_flux_per_ampere_turn", magnet.flux_per_ampere_turn)
     put("contact_stiffness", c.stiffness)
     put("contact_damping_factor", c.damping_factor)
     put("bore_radius", c.bore_radius)
@@ -156,6 +169,20 @@ def state_scales(params) -> np.ndarray:
     return s
 
 
+#: State entries that are angles (rad): they grow by ~2 pi per turn (700 rad in a 0.5 s drop), so
+#: their error is measured against the absolute scale alone (no part relative to max|y|).
+ANGLE_STATES = (L.SPIN_ANGLE,) + tuple(
+    L.cb_index(k, off) for k in range(L.N_CB)
+    for off in (L.CB_INNER_ANGLE, L.CB_MID_ANGLE, L.CB_CAGE_INNER, L.CB_CAGE_OUTER))
+
+
+def relative_tolerances(rtol: float) -> np.ndarray:
+    """Per-component relative tolerance: ``rtol``, 0 for the angles (:data:`ANGLE_STATES`)."""
+    r = np.full(L.N_STATE, float(rtol))
+    r[list(ANGLE_STATES)] = 0.0
+    return r
+
+
 class Plant:
     """Rotor on two AMBs and two catcher bearings (see module docstring).
 
@@ -164,8 +191,10 @@ class Plant:
     params : :class:`amb_params.Parameters`
     catcher : 'ddcb' (double-decker) or 'sdcb' (single-decker)
     seed : seeds the unknowns of the paper, the initial cage angles (uniform in a ball pitch)
-    rtol : relative tolerance (default ``params.simulation.rtol``); atol = rtol * state scale
-    method : 'DOPRI5' or 'BS3' (default ``params.simulation.method``)
+    rtol : relative tolerance (default ``params.simulation.rtol``); atol = rtol * state scale,
+        angles absolute only (:func:`relative_tolerances`)
+    method : a name of :data:`amb_plant.integrate.tableaus.METHODS` (default
+        ``params.simulation.method``)
     """
 
     def __init__(self, params, catcher: str = "ddcb", seed: int | None = 0, rtol: float | None = None,
@@ -177,9 +206,17 @@ class Plant:
         if not (1e-13 <= self.rtol <= 1e-2):
             raise ValueError(f"rtol = {self.rtol!r} is out of range: accepted [1e-13, 1e-2]")
         self.atol = self.rtol * state_scales(params)
-        self.method = method or params.simulation.method
-        c, a, _, e, order, dense = tableau(method_id(self.method))
-        self._tab = (c, a, e, dense, len(c), order, dense.shape[0] == 0)
+        self.rtol_vector = relative_tolerances(self.rtol)
+        self.method = (method or params.simulation.method).upper()
+        mid = method_id(self.method)
+        # the explicit pair (DOPRI5 in the hybrid) and the Rosenbrock-W method, as each applies
+        self._pair = explicit_pair(mid if mid in EXPLICIT else METHOD_DOPRI5)
+        self._rosw = rosenbrock_w(METHOD_ROS34PW2) if mid in (METHOD_ROS34PW2, METHOD_HYBRID) else None
+        self._method_id = mid
+        self._block = race_block_indices()
+        self._delta = 1e-7 * state_scales(params)
+        self._h_other = None         # hybrid: the step size of the method not in use
+        self._using_rosw = False
         self.y = np.zeros(L.N_STATE)
         self.t = 0.0
         self.h = 1e-6
@@ -191,6 +228,8 @@ class Plant:
         self._fsal = False
         self.stats = np.zeros(S.N_STATS, dtype=np.int64)
         self.events: list[Event] = []
+        #: step trace (diagnostics): rows of ``stepper.TRACE_WIDTH``, filled while there is room
+        self.trace = np.zeros((0, S.TRACE_WIDTH))
         self.max_steps_per_call = 50_000_000
         rng = np.random.default_rng(seed)
         self.seed = seed
@@ -208,11 +247,23 @@ class Plant:
             raise ValueError("control_current and energised must have 4 entries (x1, y1, x2, y2)")
         if not (np.all(np.isfinite(cur)) and np.all(np.isfinite(zeta))):
             raise ValueError("control_current and energised must be finite")
-        if np.array_equal(cur, self.u[:4]) and np.array_equal(zeta, self.u[4:]):
+        held_i = self.u[L.U_CURRENT:L.U_CURRENT + 4]
+        held_zeta = self.u[L.U_ZETA:L.U_ZETA + 4]
+        if np.array_equal(cur, held_i) and np.array_equal(zeta, held_zeta):
             return
-        self.u[:4] = cur
-        self.u[4:] = zeta
+        held_i[:] = cur
+        held_zeta[:] = zeta
         self._fsal = False
+
+    def set_disturbance_force(self, force) -> None:
+        """Hold disturbance forces F_d (N, x1 y1 x2 y2) at the AMB planes (an excitation's input)."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (4,) or not np.all(np.isfinite(f)):
+            raise ValueError("disturbance force must have 4 finite entries (x1, y1, x2, y2)")
+        held = self.u[L.U_FORCE:L.U_FORCE + 4]
+        if not np.array_equal(f, held):
+            held[:] = f
+            self._fsal = False
 
     def set_spin_speed(self, omega: float) -> None:
         self.y[L.SPIN_SPEED] = omega
@@ -230,7 +281,6 @@ class Plant:
         Raises :class:`PlantError` when the integrator cannot proceed; the state then is the
         last good one, at ``self.t``.
         """
-        c, a, e, dense, n_stages, order, hermite = self._tab
         if recorder is not None:
             out_dt, out_t, out_y = recorder.dt, recorder.buf_t, recorder.buf_y
         else:
@@ -239,10 +289,7 @@ class Plant:
         while self.t < t_end:
             if recorder is not None:
                 out_n, out_next = recorder.n, recorder.next_time
-            status, t, h, ev, out_n, out_next = S.integrate(
-                self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol, self.atol,
-                c, a, e, dense, n_stages, order, hermite, self._f0, self._aux0, self._fsal,
-                self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats, self.max_steps_per_call)
+            status, t, h, ev, out_n, out_next = self._integrate(t_end, out_dt, out_next, out_t, out_y, out_n)
             self.t = t
             self.h = h
             self._fsal = status == S.STATUS_REACHED
@@ -262,6 +309,76 @@ class Plant:
                                  f" (h = {h:.3e} s)", self.t)
         if recorder is not None:
             recorder.flush(self)
+
+    def _uses_rosw(self) -> bool:
+        if self._method_id == METHOD_HYBRID:
+            return bool(np.all(self.mode == L.MODE_FREE))
+        return self._method_id == METHOD_ROS34PW2
+
+    def _integrate(self, t_end, out_dt, out_next, out_t, out_y, out_n):
+        """One call of the stepper that applies (the hybrid switches at contact-mode changes,
+        each method keeping its own step size)."""
+        rosw = self._uses_rosw()
+        if rosw != self._using_rosw:
+            if self._h_other is not None:
+                self.h, self._h_other = self._h_other, self.h
+            else:
+                self._h_other = self.h
+            self._using_rosw = rosw
+        if rosw:
+            m = self._rosw
+            return integrate_rosw(
+                self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector, self.atol, m.gamma,
+                m.alpha, m.gammas, m.b, m.b_hat, m.order, self._block, self._delta, JACOBIAN_AGE_LIMIT, self._f0,
+                self._aux0, self._fsal, self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats,
+                self.max_steps_per_call, self.trace)
+        m = self._pair
+        return S.integrate(
+            self.t, t_end, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector, self.atol, m.c, m.a, m.e,
+            m.e2, m.dense_kind, m.dense, m.extra_a, m.extra_c, m.extra_d, m.n_stages, m.order, self._f0,
+            self._aux0, self._fsal, self.h_max, out_dt, out_next, out_t, out_y, out_n, self.stats,
+            self.max_steps_per_call, self.trace)
+
+    @property
+    def compiled_loop_supported(self) -> bool:
+        """The compiled embedded loop (:meth:`run_embedded_samples`) drives explicit pairs only."""
+        return self._method_id in EXPLICIT
+
+    def run_embedded_samples(self, k0, n_samples, sample_time, pid_coef, pid_state, probe_gain, probe_offset,
+                             sensor_offset, zeta) -> None:
+        """Control samples k0 .. k0 + n - 1 of the embedded loop compiled (integrate/levitated.py):
+        ideal probes at z = -+``sensor_offset`` (gain V/m, offset m), the PID of
+        ``amb_control.pid_compiled`` (``pid_state`` updated in place), power switches ``zeta``
+        held. Events and stepper failures are handled as in :meth:`advance`. No recorder (a
+        recorder's rows take the inputs at their flush, so the Python loop flushes every sample)."""
+        if not self.compiled_loop_supported:
+            raise ValueError(f"method = {self.method!r}: the compiled embedded loop runs the explicit pairs only")
+        zeta = np.asarray(zeta, dtype=float)
+        zs = slice(L.U_ZETA, L.U_ZETA + 4)
+        if not np.array_equal(zeta, self.u[zs]):
+            self.u[zs] = zeta
+            self._fsal = False
+        m = self._pair
+        volts = np.empty(4)
+        current = np.empty(4)
+        k, end = int(k0), int(k0) + int(n_samples)
+        while k < end:
+            status, kk, t, h, ev, _, _, fsal = levitate_loop(
+                k, end - k, sample_time, self.t, self.y, self.h, self.p, self.u, self.mode, self.rtol_vector,
+                self.atol, m.c, m.a, m.e, m.e2, m.dense_kind, m.dense, m.extra_a, m.extra_c, m.extra_d, m.n_stages,
+                m.order, self._f0, self._aux0, self._fsal, self.h_max, 0.0, 0.0, _NO_T, _NO_Y, 0, self.stats,
+                self.max_steps_per_call, self.trace, pid_coef, pid_state, probe_gain, probe_offset, sensor_offset,
+                volts, current)
+            self.t, self.h, self._fsal = t, h, fsal
+            if status == S.STATUS_REACHED:
+                return
+            if status == S.STATUS_EVENT:
+                self._handle_event(ev)
+            else:
+                raise PlantError(f"integration stopped at t = {self.t:.9f} s: {S.STATUS_TEXT[status]}"
+                                 f" (h = {h:.3e} s)", self.t)
+            self.advance((kk + 1) * sample_time)      # the rest of sample kk, its command held
+            k = kk + 1
 
     # ---- discrete part: contact modes ---------------------------------------------------
     def outputs(self) -> np.ndarray:
@@ -340,6 +457,13 @@ class Plant:
         y - z theta_x (the barycentre is e_r (cos theta_r, sin theta_r) off the axis, at z = 0)."""
         y = self.y
         return y[L.X] + z * y[L.TILT_Y], y[L.Y] - z * y[L.TILT_X]
+
+    def amb_displacements(self) -> np.ndarray:
+        """Rotor displacement at the AMB planes z = -l_a, +l_a: (x1, y1, x2, y2) (m)."""
+        la = self.params.rotor.amb_offset
+        x1, y1 = self.journal_position(-la)
+        x2, y2 = self.journal_position(la)
+        return np.array([x1, y1, x2, y2])
 
     def sensor_displacements(self) -> np.ndarray:
         """Displacement of the rotor's geometric centre at the probe planes z = -l_s, +l_s:
