@@ -79,7 +79,9 @@ def test_a_second_amb_bench_up_is_refused_naming_the_domain_and_the_first_bench_
         assert rc == 2, lines
         assert len(out) == 1, f"one clear line: {lines}"
         assert "refused" in out[0] and f"ROS_DOMAIN_ID={domain.id}" in out[0], out
-        assert "/amb/sim_node" in out[0] or "/amb/sensor_voltage" in out[0], out
+        # it names what it found of the first bench (discovery may have shown only part of it yet)
+        assert any(name in out[0] for name in ("/amb/sim_node", "/amb/controller_node", "/amb/sensor_voltage",
+                                                "/amb/control_current")), out
         assert not any(ln.startswith("[") for ln in lines), "no node of the second bench started"
 
         # the first bench is unaffected: still levitated, one plant, one controller, fail cuts
