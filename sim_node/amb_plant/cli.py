@@ -11,113 +11,42 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import yaml
+from tqdm import tqdm
 
 from amb_params import ParameterError, load_parameters
 
-from .metrics import drop_summary, max_temperature_rise
+from .campaign.ensemble import ensemble_statistics, run_ensemble
+from .report import write_report
+from .scenario import run_drop
+from .summary import SUMMARY_KEYS, summarise
+from .truth import TRUTH_COLUMNS
 
-SUMMARY_KEYS = (
-    "cb", "seed", "simulated_s", "peak_contact_force_left_N", "peak_journal_radius_left_m",
-    "orbit_angular_range_left_deg", "t_inner_race_spinup_s", "t_intermediate_race_spinup_s",
-    "intermediate_to_inner_speed_ratio", "rub_heat_left_J_0p2s", "bearing_heat_left_J_0p2s",
-    "rotor_speed_end_hz", "wall_s", "rhs_evals", "steps_accepted", "steps_rejected",
-)
-
-
-def summarise(result) -> dict:
-    """The JSON summary of one :class:`~amb_plant.scenario.DropResult`, keys SUMMARY_KEYS."""
-    t_rel = result.t - result.t_cut
-    physics = drop_summary(t_rel, result.truth, result.params, result.catcher)
-    out = {
-        "cb": result.catcher,
-        "seed": result.seed,
-        "simulated_s": float(result.t_end - result.t_cut),
-        **physics,
-        "wall_s": result.wall_s,
-        "rhs_evals": result.rhs_evals,
-        "steps_accepted": result.steps_accepted,
-        "steps_rejected": result.steps_rejected,
-    }
-    assert tuple(out) == SUMMARY_KEYS, tuple(out)
-    return out
+__all__ = ["SUMMARY_KEYS", "summarise", "run_one", "run_ensemble", "ensemble_statistics", "main"]
 
 
 def run_one(params, catcher, seed, after_drop, rtol=None, method=None, progress=None):
-    from .scenario import run_drop
     return run_drop(params, catcher, seed=seed, after_drop=after_drop, rtol=rtol, method=method,
                     progress=progress)
 
 
-def _worker(args):
-    params_file, overrides, catcher, seed, after_drop, rtol, method = args
-    params = load_parameters(params_file, overrides)
-    result = run_one(params, catcher, seed, after_drop, rtol, method)
-    summary = summarise(result)
-    summary["_max_temperature_rise_K"] = max_temperature_rise(result.t - result.t_cut, result.truth)
-    return summary
-
-
-def run_ensemble(params_file, overrides, catcher, seeds, after_drop, rtol=None, method=None,
-                 processes=None, progress=True, label=""):
-    """Summaries of one drop per seed, computed on ``processes`` cores (default: all)."""
-    jobs = [(params_file, overrides, catcher, s, after_drop, rtol, method) for s in seeds]
-    processes = processes or os.cpu_count() or 1
-    out = []
-    bar = _progress_bar(len(jobs), f"{label or catcher} ensemble", progress)
-    if processes == 1:
-        for j in jobs:
-            out.append(_worker(j))
-            bar(1)
-    else:
-        with mp.get_context("spawn").Pool(processes) as pool:
-            for s in pool.imap(_worker, jobs):
-                out.append(s)
-                bar(1)
-    bar(0, done=True)
-    return out
-
-
-def ensemble_statistics(summaries):
-    """{key: {"median", "min", "max"}} over the numeric keys of the summaries (None skipped)."""
-    stats = {}
-    for key in summaries[0]:
-        vals = [s[key] for s in summaries if isinstance(s[key], (int, float)) and s[key] is not None
-                and not isinstance(s[key], bool)]
-        if key in ("seed",) or not vals:
-            continue
-        stats[key] = {"median": float(np.median(vals)), "min": float(np.min(vals)),
-                      "max": float(np.max(vals)), "n": len(vals)}
-    return stats
-
-
 def _progress_bar(total, text, enabled):
-    """A minimal progress display on stderr (tqdm when it is there and we are on a terminal)."""
+    """A progress display on stderr (tqdm)."""
     if not enabled:
         return lambda n, done=False: None
-    try:
-        from tqdm import tqdm
-        bar = tqdm(total=total, desc=text, file=sys.stderr, leave=True)
+    bar = tqdm(total=total, desc=text, file=sys.stderr, leave=True)
 
-        def update(n, done=False):
-            if done:
-                bar.close()
-            else:
-                bar.update(n)
-        return update
-    except ImportError:      # pragma: no cover - tqdm is pinned in requirements
-        count = [0]
-
-        def update(n, done=False):
-            count[0] += n
-            print(f"\r{text}: {count[0]}/{total}", end="\n" if done else "", file=sys.stderr)
-        return update
+    def update(n, done=False):
+        if done:
+            bar.close()
+        else:
+            bar.update(n)
+    return update
 
 
 def _json_default(o):
@@ -142,8 +71,10 @@ def build_parser():
     ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the JSON summary")
     ap.add_argument("--save", type=Path, default=None, metavar="PATH", help="write time histories (npz)")
     ap.add_argument("--ensemble", type=int, default=0, metavar="N",
-                    help="run seeds seed..seed+N-1 on all cores; report median and range")
-    ap.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+                    help="run seeds seed..seed+N-1 on a local dask cluster (amb-campaign's engine); "
+                         "report median and range")
+    ap.add_argument("--processes", type=int, default=None,
+                    help="dask worker processes of --ensemble (default: one per core)")
     ap.add_argument("--report", type=Path, default=None, metavar="PATH",
                     help="with --ensemble: Markdown report, DDCB beside SDCB beside the paper")
     ap.add_argument("--sensitivity", action="store_true",
@@ -153,7 +84,6 @@ def build_parser():
 
 
 def _parse_overrides(items):
-    import yaml
     out = {}
     for item in items:
         if "=" not in item:
@@ -169,6 +99,9 @@ def main(argv=None) -> int:
         print(f"amb-drop: --after-drop = {args.after_drop!r} is out of range: accepted (0, 10] s",
               file=sys.stderr)
         return 2
+    if args.processes is not None and args.processes < 1:
+        print(f"amb-drop: --processes = {args.processes} is out of range: accepted >= 1", file=sys.stderr)
+        return 2
     try:
         overrides = _parse_overrides(args.set)
         params = load_parameters(args.params, overrides)
@@ -176,7 +109,6 @@ def main(argv=None) -> int:
         print(f"amb-drop: {exc}", file=sys.stderr)
         return 2
     if args.ensemble > 0:
-        from .report import write_report
         seeds = range(args.seed, args.seed + args.ensemble)
         if args.report:
             write_report(args.report, args.params, overrides, seeds, args.after_drop, args.rtol,
@@ -215,7 +147,6 @@ def main(argv=None) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(text + "\n")
     if args.save:
-        from .truth import TRUTH_COLUMNS
         args.save.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(args.save, t=result.t, t_cut=result.t_cut, truth=result.truth,
                             columns=np.array(TRUTH_COLUMNS),

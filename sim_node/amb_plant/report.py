@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .campaign.ensemble import run_ensembles
 from .metrics import PAPER
 
 #: (metric key, label, unit scale, unit, paper DDCB, paper SDCB, paper DDCB/SDCB ratio)
@@ -103,23 +104,24 @@ def _ratio(dd, sd, key):
 
 def write_report(path, params_file, overrides, seeds, after_drop, rtol=None, method=None, processes=None,
                  sensitivity=False, progress=True):
-    """Run the ensembles and write the Markdown report (and a JSON beside it)."""
-    from .cli import run_ensemble
+    """Run the ensembles and write the Markdown report (and a JSON beside it).
+
+    All drops (baseline and every variant, both catchers) go to the campaign engine at once, so
+    the workers stay busy across ensembles."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     seeds = list(seeds)
-    base = {cb: run_ensemble(params_file, overrides, cb, seeds, after_drop, rtol, method, processes, progress,
-                             label=f"baseline {cb}") for cb in ("ddcb", "sdcb")}
-    variants = []
+    cases = [("baseline", None, dict(overrides or {}))]
     if sensitivity:
         for label, extra in SENSITIVITY + INPUT_PROBES:
-            merged = dict(overrides or {})
-            merged.update(extra)
-            variants.append((label, extra, {cb: run_ensemble(params_file, merged, cb, seeds, after_drop, rtol,
-                                                             method, processes, progress,
-                                                             label=f"{label} {cb}")
-                                            for cb in ("ddcb", "sdcb")}))
+            cases.append((label, extra, {**(overrides or {}), **extra}))
+    jobs = [(f"{label} {cb}", params_file, merged, cb, seeds, after_drop, rtol, method)
+            for label, _, merged in cases for cb in ("ddcb", "sdcb")]
+    results = iter(run_ensembles(jobs, processes, progress))
+    by_case = [{cb: next(results) for cb in ("ddcb", "sdcb")} for _ in cases]
+    base = by_case[0]
+    variants = [(label, extra, res) for (label, extra, _), res in zip(cases[1:], by_case[1:])]
     lines = [
         "# Rotor drop at 200 Hz: DDCB vs SDCB, ensemble medians beside the paper",
         "",

@@ -18,11 +18,25 @@ ch. 6:
 Inverting the last line gives Q = k delta^1.5 with
 
     k = pi kappa E' sqrt(2 Ecal R / 9) * Fcal^(-3/2)     (N/m^1.5).
+
+Contact ellipse and stress (same reference): semi-axes transverse to rolling (a, along y) and
+in the rolling direction (b, along x), and the maximum (central) Hertz pressure
+
+    a = (6 kappa^2 Ecal Q R / (pi E'))^(1/3),   b = (6 Ecal Q R / (pi kappa E'))^(1/3)
+    p_max = 3 Q / (2 pi a b)
+
+ISO 76 (static load rating) puts the permissible static contact stress of ball bearings at
+4.2 GPa (4.6 GPa self-aligning ball, 4.0 GPa roller bearings): :data:`ISO76_STATIC_LIMIT_BALL_PA`.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+#: ISO 76 permissible static Hertz contact stress for (non-self-aligning) ball bearings (Pa): the
+#: stress at the centre of the most heavily loaded ball-race contact under the static load
+#: rating C_0 (a permanent deformation of ~1e-4 ball diameters).
+ISO76_STATIC_LIMIT_BALL_PA = 4.2e9
 
 
 def effective_modulus(e_a: float, nu_a: float, e_b: float, nu_b: float) -> float:
@@ -56,6 +70,25 @@ class HertzContact:
     def load(self, deflection: float) -> float:
         """Q = k delta^1.5 (N) for an approach delta (m); zero for delta <= 0."""
         return self.k * deflection ** 1.5 if deflection > 0.0 else 0.0
+
+    def semi_axes(self, load):
+        """Contact-ellipse semi-axes (a transverse, b along rolling) (m) under load Q (N).
+
+        Hamrock-Brewe: a = (6 kappa^2 Ecal Q R / (pi E'))^(1/3), b = a / kappa. ``load`` may be a
+        number or a numpy array (elementwise); zero load gives zero axes.
+        """
+        cube = 6.0 * self.e_cal * load * self.r_eff / (math.pi * self.e_prime)
+        a = (self.kappa ** 2 * cube) ** (1.0 / 3.0)
+        return a, a / self.kappa
+
+    def max_pressure(self, load):
+        """Maximum Hertz contact pressure p_max = 3 Q / (2 pi a b) (Pa) under load Q (N).
+
+        Equals (3 Q / (2 pi)) (pi E' / (6 Ecal R))^(2/3) / (kappa^(1/3) Q^(2/3)): written in this
+        closed form it is finite (zero) at zero load and works elementwise on numpy arrays.
+        """
+        scale = (math.pi * self.e_prime / (6.0 * self.e_cal * self.r_eff)) ** (2.0 / 3.0)
+        return 3.0 / (2.0 * math.pi) * scale * self.kappa ** (-1.0 / 3.0) * load ** (1.0 / 3.0)
 
 
 def ball_race_contact(ball_diameter: float, pitch_diameter: float, conformity: float,
