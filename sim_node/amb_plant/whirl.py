@@ -100,20 +100,23 @@ class WhirlClassifier:
         self.window_angle = 2.0 * math.pi * window_revolutions
         self.max_window_s = max_window_s
         self.windows: list[Window] = []
-        self._last = None           # (t, phi, theta) of the last sample seen
-        self._reset(None)
+        self._last = None           # (t, phi) of the last sample seen
+        self._last_theta = None
+        self._reset(None, None)
 
-    def _reset(self, t0):
+    def _reset(self, t0, theta0):
         self._t0 = t0
-        self._dt = 0.0
-        self._dtheta = 0.0
-        self._abs_dtheta = 0.0
+        self._theta0 = theta0
         self._dphi = 0.0
         self._n = 0
         self._n_contact = 0
 
     def feed(self, t, x, y, normal_force, rotor_angle) -> None:
-        """Add samples: times (s), journal centre (m), contact force F_n (N), rotor angle (rad)."""
+        """Add samples: times (s), journal centre (m), contact force F_n (N), rotor angle (rad).
+
+        A window ends at the first sample where the rotor has turned WINDOW_REVOLUTIONS since
+        the window's first sample (or MAX_WINDOW_S has passed), measured from that sample's
+        time and angle, so where the chunks are cut does not change the windows."""
         t = np.asarray(t, dtype=float)
         if t.size == 0:
             return
@@ -122,45 +125,40 @@ class WhirlClassifier:
         contact = np.asarray(normal_force, dtype=float) > 0.0
         if self._last is None:
             # the first sample opens the first window; intervals start from it
-            self._last = (float(t[0]), phi[0], theta[0])
-            self._t0 = float(t[0])
+            self._last = (float(t[0]), float(phi[0]))
+            self._reset(float(t[0]), float(theta[0]))
             t, phi, theta, contact = t[1:], phi[1:], theta[1:], contact[1:]
             if t.size == 0:
                 return
-        t_prev, phi_prev, theta_prev = self._last
-        dt = np.diff(t, prepend=t_prev)
-        dphi = _wrap(np.diff(phi, prepend=phi_prev))
-        dtheta = np.diff(theta, prepend=theta_prev)
-        self._last = (float(t[-1]), phi[-1], theta[-1])
+        dphi = _wrap(np.diff(phi, prepend=self._last[1]))
+        self._last = (float(t[-1]), float(phi[-1]))
+        self._last_theta = float(theta[-1])
         n = t.size
         i = 0
         while i < n:
-            turned = self._abs_dtheta + np.cumsum(np.abs(dtheta[i:]))
-            elapsed = self._dt + np.cumsum(dt[i:])
-            close = np.flatnonzero((turned >= self.window_angle) | (elapsed >= self.max_window_s))
+            close = np.flatnonzero((np.abs(theta[i:] - self._theta0) >= self.window_angle)
+                                   | (t[i:] - self._t0 >= self.max_window_s))
             j = n if close.size == 0 else i + int(close[0]) + 1
-            self._dt += float(np.sum(dt[i:j]))
-            self._dtheta += float(np.sum(dtheta[i:j]))
-            self._abs_dtheta += float(np.sum(np.abs(dtheta[i:j])))
             self._dphi += float(np.sum(dphi[i:j]))
             self._n += j - i
             self._n_contact += int(np.count_nonzero(contact[i:j]))
             if close.size:
-                self._close(float(t[j - 1]))
+                self._close(float(t[j - 1]), float(theta[j - 1]))
             i = j
 
-    def _close(self, t1: float) -> None:
+    def _close(self, t1: float, theta1: float) -> None:
         if self._n == 0:
             return
         c = self._n_contact / self._n
-        ratio = self._dphi / self._dtheta if self._dtheta != 0.0 else math.nan
+        turned = theta1 - self._theta0
+        ratio = self._dphi / turned if turned != 0.0 else math.nan
         self.windows.append(Window(self._t0, t1, c, ratio, classify_window(c, ratio)))
-        self._reset(t1)
+        self._reset(t1, theta1)
 
     def finish(self) -> list[Window]:
         """Close the last (partial) window and return all windows."""
         if self._last is not None and self._n:
-            self._close(float(self._last[0]))
+            self._close(self._last[0], self._last_theta)
         return self.windows
 
     def summary(self) -> dict:

@@ -25,7 +25,6 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .engine import Engine, EngineError, TaskFailure
-from .report import write_campaign_report
 from .spec import SpecError, load_spec
 from .store import ResultStore, StoreBusy
 from .task import code_version
@@ -223,6 +222,9 @@ def cmd_status(args) -> int:
 
 
 def cmd_report(args) -> int:
+    # Loaded here only: the plotting stack (matplotlib, scipy.stats) costs 2-4 s of start-up,
+    # which `run`, `status` and every refused spec would otherwise pay.
+    from .report import write_campaign_report
     store = ResultStore(args.dir)
     if store.read_table() is None:
         _say(f"{args.dir} holds no results")

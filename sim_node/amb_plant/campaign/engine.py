@@ -27,7 +27,7 @@ from amb_params import load_parameters
 
 from ..model.plant import Plant
 from ..streamed_drop import DropObserver, Duration, StreamingRecorder
-from .task import run_task
+from .task import code_version, run_task
 
 
 class EngineError(RuntimeError):
@@ -54,6 +54,7 @@ def warm_up() -> None:
     observer.t_cut = 0.0
     plant.advance(2e-5, recorder)
     observer.process()
+    code_version()          # git describe and the source hash, once per worker
 
 
 class Engine:

@@ -229,10 +229,13 @@ def _box_figure(data, key, label, scale, unit, path):
         if not keep:
             continue
         bp = ax.boxplot([s for s, _ in keep], positions=[q for _, q in keep], widths=width * 0.9,
-                        patch_artist=True, manage_ticks=False)
+                        patch_artist=True, manage_ticks=False, medianprops={"color": "black"},
+                        showfliers=False)
         for box in bp["boxes"]:
             box.set_facecolor(colours[cb])
-            box.set_alpha(0.6)
+            box.set_alpha(0.5)
+        for s, q in keep:       # every drop, so that a few seeds are seen as they are
+            ax.plot(np.full(s.size, q), s, "o", ms=3, color=colours[cb], alpha=0.9)
         ax.plot([], [], color=colours[cb], lw=6, alpha=0.6, label=cb.upper())
     ax.set_xticks(range(n))
     ax.set_xticklabels([data.label(p) for p in data.points], rotation=30 if n > 3 else 0, ha="right" if n > 3 else "center",

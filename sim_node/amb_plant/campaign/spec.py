@@ -261,14 +261,17 @@ def _check_sample(sample, params_file, fixed, grid):
         low, high = rng
         if not low < high:
             raise SpecError(f"{entry} = {rng!r}: low must be below high")
+        try:
+            current = _tree_value(base, key)
+        except (KeyError, TypeError):
+            current = None          # an unknown key: the loader names it below
+        if isinstance(current, (bool, str)):
+            raise SpecError(f"{entry}: {key} is not a number and cannot be sampled; put its values on the grid")
         for i, v in enumerate(rng):
             try:
                 resolve_parameters(params_file, {**fixed, key: v})
             except ParameterError as exc:
                 raise SpecError(f"{entry}[{i}]: {exc}") from None
-        current = _tree_value(base, key)
-        if isinstance(current, bool) or isinstance(current, str):
-            raise SpecError(f"{entry}: {key} is not a number and cannot be sampled; put its values on the grid")
         if isinstance(current, int) and all(isinstance(v, int) for v in rng):
             integer_keys.add(key)
         checked[key] = (low, high)

@@ -1,0 +1,69 @@
+"""Shared pieces of the campaign tests: the small campaign of the issue and its reference, the
+sequential `amb-drop --json` summaries (the user's command, one process per drop)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+BIN = Path(sys.executable).parent
+
+#: 2 grid values x 2 seeds x 2 catchers, 0.05 s after the drop (issue 10, "How it is checked")
+SMALL = {"catcher": ["ddcb", "sdcb"], "seeds": [1, 2], "after_drop_s": 0.05,
+         "grid": {"contact.mu_dynamic": [0.05, 0.1]}}
+#: amb-drop's JSON keys that measure the computer, not the drop
+TIMING_KEYS = ("wall_s",)
+
+
+def write_spec(path: Path, spec: dict) -> Path:
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def run_cmd(args, timeout=600, **kw):
+    return subprocess.run([str(BIN / args[0]), *map(str, args[1:])], capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def read_rows(out_dir: Path) -> list[dict]:
+    return pq.read_table(out_dir / "results.parquet").to_pylist()
+
+
+@pytest.fixture(scope="session")
+def reference(tmp_path_factory):
+    """{(mu_dynamic, cb, seed): amb-drop --json summary} for the drops of SMALL, two processes at
+    a time (the machine has two cores)."""
+    d = tmp_path_factory.mktemp("amb_drop_reference")
+    jobs = [(mu, cb, seed) for mu in SMALL["grid"]["contact.mu_dynamic"] for cb in SMALL["catcher"]
+            for seed in SMALL["seeds"]]
+    out = {}
+    for i in range(0, len(jobs), 2):
+        procs = []
+        for mu, cb, seed in jobs[i:i + 2]:
+            path = d / f"{mu}_{cb}_{seed}.json"
+            cmd = [str(BIN / "amb-drop"), "--cb", cb, "--seed", str(seed), "--after-drop", "0.05",
+                   "--set", f"contact.mu_dynamic={mu}", "--json", str(path), "--quiet"]
+            procs.append(((mu, cb, seed), path, subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
+                                                                 stderr=subprocess.PIPE, text=True)))
+        for key, path, p in procs:
+            _, err = p.communicate(timeout=600)
+            assert p.returncode == 0, err
+            out[key] = json.loads(path.read_text())
+    return out
+
+
+def assert_rows_match_reference(rows, reference):
+    """One row per reference drop, and each row carries every key of amb-drop's JSON with the
+    same value (bit for bit: same code, same inputs, same steps), timing keys apart."""
+    by_drop = {(r["contact.mu_dynamic"], r["cb"], r["seed"]): r for r in rows}
+    assert len(rows) == len(by_drop) == len(reference)
+    assert set(by_drop) == set(reference)
+    for key, ref in reference.items():
+        row = by_drop[key]
+        for k, v in ref.items():
+            if k in TIMING_KEYS:
+                continue
+            assert row[k] == v, (key, k, row[k], v)
