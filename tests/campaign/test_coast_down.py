@@ -1,0 +1,75 @@
+"""Coast-downs with reduced histories (amb_plant/streamed_drop.py) against the full-rate record of
+the same drop written by the user's command, `amb-drop --json --save`."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from amb_plant import load_parameters
+from amb_plant.streamed_drop import CHUNK_S, HEAD_S, TAIL_S, Duration, run_streamed_drop
+from conftest import run_cmd
+
+T = 0.6           # long enough for a decimated stretch between the full-rate head and tail
+
+
+@pytest.fixture(scope="module")
+def full_record(tmp_path_factory):
+    d = tmp_path_factory.mktemp("coast")
+    run = run_cmd(["amb-drop", "--cb", "ddcb", "--seed", 1, "--after-drop", T, "--json", d / "s.json",
+                   "--save", d / "h.npz", "--quiet"])
+    assert run.returncode == 0, run.stderr
+    return json.loads((d / "s.json").read_text()), np.load(d / "h.npz", allow_pickle=True)
+
+
+def test_coast_down_summary_equals_the_full_record(full_record):
+    """A coast-down that does not reach until_hz within max_s = T integrates exactly the drop of
+    `amb-drop --after-drop T` (same steps), but keeps full-rate rows only for the first 0.3 s and
+    the last 0.15 s. amb-drop's keys must still come out equal: their windows lie in the head and
+    the tail, and the peak radius survives because each decimation bin keeps its largest-radius
+    row. The one key read in the decimated stretch, t_bo (first time the intermediate race
+    reaches 95 % of its final mean speed, ~0.4 s), may move by at most one 1 ms bin."""
+    ref, _ = full_record
+    drop = run_streamed_drop(load_parameters(), "ddcb", 1, Duration(after_drop_s=None, until_hz=1.0, max_s=T))
+    s = drop.summary
+    assert ref["t_intermediate_race_spinup_s"] > HEAD_S            # the check below means something
+    assert s["t_intermediate_race_spinup_s"] == pytest.approx(ref["t_intermediate_race_spinup_s"], abs=1e-3)
+    for k, v in ref.items():
+        if k not in ("wall_s", "t_intermediate_race_spinup_s"):
+            assert s[k] == v, k
+    # the kept rows are rows of the full record: all of the head and of the last TAIL_S, and in
+    # between, per 1 ms bin, the full record's row of largest left journal radius
+    _, rec = full_record
+    cols = list(rec["columns"])
+    full, kept = rec["truth"], drop.result.truth
+    t_full = full[:, 0] - float(rec["t_cut"])
+    t_kept = kept[:, 0] - drop.result.t_cut
+    head, tail = t_full < HEAD_S, t_full >= T - TAIL_S
+    np.testing.assert_array_equal(kept[t_kept < HEAD_S], full[head])
+    np.testing.assert_array_equal(kept[t_kept >= T - TAIL_S], full[tail])
+    mid_kept = kept[(t_kept >= HEAD_S) & (t_kept < T - TAIL_S - CHUNK_S)]
+    radius = np.hypot(full[:, cols.index("left_journal_x")], full[:, cols.index("left_journal_y")])
+    bins = np.floor((t_full - HEAD_S) * 1e3 + 1e-9)
+    for row in mid_kept:
+        b = math.floor((row[0] - float(rec["t_cut"]) - HEAD_S) * 1e3 + 1e-9)
+        in_bin = np.flatnonzero(bins == b)
+        np.testing.assert_array_equal(row, full[in_bin[np.argmax(radius[in_bin])]])
+    assert len(mid_kept) == pytest.approx((T - TAIL_S - CHUNK_S - HEAD_S) * 1e3, abs=2)
+    assert drop.history_rows < 0.8 * len(full)
+    assert drop.metrics["t_until_hz_s"] is None
+
+
+def test_coast_down_stops_at_until_hz_and_times_it(full_record):
+    """until_hz = 199.5 Hz: the time it reports equals the crossing of the full-rate rotor speed
+    of the same drop (linear between samples: within one 10 us sample), and the run ends in the
+    0.01 s advance where the speed fell below it."""
+    _, rec = full_record
+    cols = list(rec["columns"])
+    t = rec["t"] - float(rec["t_cut"])
+    hz = rec["truth"][:, cols.index("rotor_speed")] / (2 * math.pi)
+    i = int(np.flatnonzero((t >= 0) & (hz <= 199.5))[0])
+    crossing = t[i - 1] + (hz[i - 1] - 199.5) / (hz[i - 1] - hz[i]) * (t[i] - t[i - 1])
+    drop = run_streamed_drop(load_parameters(), "ddcb", 1, Duration(after_drop_s=None, until_hz=199.5, max_s=T))
+    assert drop.metrics["t_until_hz_s"] == pytest.approx(crossing, abs=1e-5)
+    assert crossing <= drop.summary["simulated_s"] <= crossing + 0.01 + 1e-9
+    assert drop.summary["rotor_speed_end_hz"] <= 199.5
