@@ -4,7 +4,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).parent
-SCRIPTS = ["bench_physics.py", "bench_lockstep.py", "bench_recorder.py"]
+SCRIPTS = ["bench_physics.py", "bench_lockstep.py", "bench_recorder.py", "bench_campaign.py"]
 
 failed = []
 for name in SCRIPTS:
