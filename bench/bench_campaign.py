@@ -1,10 +1,11 @@
 """Benchmark of amb-campaign on Dask (issue 10). Prints what it measured; asserts nothing.
 
-1. Throughput of 0.5 s drops (DDCB and SDCB alternating, a seed each) on a LocalCluster with 1
-   worker, then with 2 workers, each batch through the engine and the results store exactly as
-   `amb-campaign run` drives them (a part file per drop), timed from the first submission to the
-   last row on disk, workers already warm: drops per hour and the scaling efficiency
-   throughput(2) / (2 x throughput(1)) (target >= 90 % on 2 cores).
+1. Throughput of 0.5 s drops (DDCB and SDCB alternating, a seed each) on a LocalCluster of two
+   warm workers: batches pinned to one worker alternate with batches on both, each through the
+   engine and the results store exactly as `amb-campaign run` drives them (a part file per drop),
+   timed from the first submission to the last row on disk: drops per hour and the scaling
+   efficiency throughput(2) / (2 x throughput(1)) (target >= 90 % on 2 cores), with the tasks'
+   CPU and wall times (on a shared machine the gap is time spent waiting for a core).
 2. Scheduling overhead per task, from the 1-worker batch: (batch wall time - sum of the tasks'
    own wall times) / tasks, as a share of the mean task wall time of a 0.5 s drop (target
    <= 2 %); and dask's bare round trip for no-op tasks on the same worker.
@@ -46,11 +47,11 @@ def tasks_for(seeds, after_drop=0.5):
     return sorted(out, key=lambda t: t.seed)
 
 
-def batch(engine, tasks, store):
+def batch(engine, tasks, store, workers=None):
     """Run the tasks as amb-campaign run does (a row per result, progress file); (wall, rows)."""
     rows = []
     t0 = time.perf_counter()
-    for task, outcome in engine.run(tasks):
+    for task, outcome in engine.run(tasks, workers=workers):
         if isinstance(outcome, TaskFailure):
             raise RuntimeError(str(outcome))
         store.write_row(outcome["row"])
@@ -63,41 +64,53 @@ def noop(x):
     return x
 
 
-def throughput(n_drops, quick):
+def throughput(n_drops, rounds, quick):
     print(f"\n== 1. throughput of 0.5 s drops, 1 and 2 workers ({load()})")
-    results = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for workers, n in ((1, n_drops), (2, 2 * n_drops)):
-            store = ResultStore(os.path.join(tmp, f"w{workers}"))
-            store.lock()
-            seeds = range(100 * workers, 100 * workers + n)
-            with Engine(workers=workers) as engine:
-                wall, rows = batch(engine, tasks_for(seeds), store)
-                rtt = None
-                if workers == 1:
-                    m = 50 if quick else 200
-                    t0 = time.perf_counter()
-                    futures = [engine.client.submit(noop, i, pure=False) for i in range(m)]
-                    engine.client.gather(futures)
-                    rtt = (time.perf_counter() - t0) / m
-            store.unlock()
-            task_walls = [r["task_wall_s"] for r in rows]
-            results[workers] = (n, wall, task_walls, rtt, {r["worker"].split()[-1] for r in rows})
-            print(f"  {workers} worker(s): {n} drops in {wall:.1f} s = {3600 * n / wall:.0f} drops/hour; "
-                  f"task wall median {statistics.median(task_walls):.2f} s (range {min(task_walls):.2f}-"
-                  f"{max(task_walls):.2f}); {len(results[workers][4])} distinct workers; {load()}")
-    n1, wall1, tw1, rtt, _ = results[1]
-    n2, wall2, _, _, _ = results[2]
-    eff = (n2 / wall2) / (2 * n1 / wall1)
-    print(f"  scaling efficiency throughput(2) / (2 x throughput(1)) = {100 * eff:.0f} % (target >= 90 %)"
-          f" -> {'met' if eff >= 0.9 else 'MISSED'}")
+    print("  one LocalCluster of 2 workers; the 1-worker batches are pinned to one of them (the other "
+          "idles), and 1- and 2-worker batches alternate so that both see the same outside load")
+    got = {1: [], 2: []}
+    seed = 1000
+    with tempfile.TemporaryDirectory() as tmp, Engine(workers=2) as engine:
+        one = engine.worker_addresses()[:1]
+        store = ResultStore(tmp)
+        store.lock()
+        for r in range(rounds):
+            for workers, n in ((1, n_drops), (2, 2 * n_drops)):
+                wall, rows = batch(engine, tasks_for(range(seed, seed + n)), store, one if workers == 1 else None)
+                seed += n
+                got[workers].append((n, wall, rows))
+                tw = [x["task_wall_s"] for x in rows]
+                cpu = [x["task_cpu_s"] for x in rows]
+                print(f"  round {r + 1}, {workers} worker(s): {n} drops in {wall:.1f} s = {3600 * n / wall:.0f} "
+                      f"drops/hour; per task: wall median {statistics.median(tw):.2f} s, CPU median "
+                      f"{statistics.median(cpu):.2f} s; on {len({x['worker'] for x in rows})} worker(s); {load()}")
+        t0 = time.perf_counter()
+        m = 50 if quick else 200
+        engine.client.gather([engine.client.submit(noop, i, pure=False, workers=one) for i in range(m)])
+        rtt = (time.perf_counter() - t0) / m
+        store.unlock()
+
+    def rate(k):
+        return sum(n for n, _, _ in got[k]) / sum(w for _, w, _ in got[k])
+    eff = rate(2) / (2 * rate(1))
+    cpu = {k: statistics.median(x["task_cpu_s"] for _, _, rows in got[k] for x in rows) for k in (1, 2)}
+    wall = {k: statistics.median(x["task_wall_s"] for _, _, rows in got[k] for x in rows) for k in (1, 2)}
+    print(f"  all rounds: {3600 * rate(1):.0f} drops/hour on 1 worker, {3600 * rate(2):.0f} on 2: scaling efficiency "
+          f"throughput(2) / (2 x throughput(1)) = {100 * eff:.0f} % (target >= 90 %) -> "
+          f"{'met' if eff >= 0.9 else 'MISSED'}")
+    print(f"  per task, 1 vs 2 workers: CPU {cpu[1]:.2f} vs {cpu[2]:.2f} s, wall {wall[1]:.2f} vs {wall[2]:.2f} s "
+          f"(CPU/wall {cpu[1] / wall[1]:.0%} vs {cpu[2] / wall[2]:.0%}: below 100 % is time the worker waited "
+          "for a core)")
     print(f"\n== 2. scheduling overhead per task ({load()})")
+    n1 = sum(n for n, _, _ in got[1])
+    wall1 = sum(w for _, w, _ in got[1])
+    tw1 = [x["task_wall_s"] for _, _, rows in got[1] for x in rows]
     per_task = (wall1 - sum(tw1)) / n1
     share = per_task / statistics.mean(tw1)
-    print(f"  1 worker, {n1} drops: batch {wall1:.2f} s, sum of task walls {sum(tw1):.2f} s -> "
+    print(f"  1 worker, {n1} drops: batches {wall1:.2f} s, sum of task walls {sum(tw1):.2f} s -> "
           f"{1e3 * per_task:.1f} ms per task = {100 * share:.2f} % of the mean 0.5 s drop task "
           f"({statistics.mean(tw1):.2f} s) (target <= 2 %) -> {'met' if share <= 0.02 else 'MISSED'}")
-    print(f"  dask round trip of a no-op task on the same worker: {1e3 * rtt:.2f} ms")
+    print(f"  dask round trip of a no-op task on one worker: {1e3 * rtt:.2f} ms")
     return eff, share
 
 
@@ -166,11 +179,12 @@ def coast_downs(quick):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--drops", type=int, default=8, help="drops of the 1-worker batch (2x for 2 workers)")
+    ap.add_argument("--rounds", type=int, default=2, help="alternating 1-/2-worker rounds")
     ap.add_argument("--quick", action="store_true", help="fewer drops, shorter coast-downs")
     args = ap.parse_args()
-    n = 4 if args.quick else args.drops
+    n = 3 if args.quick else args.drops
     print(f"bench_campaign: {load()}")
-    throughput(n, args.quick)
+    throughput(n, 1 if args.quick else args.rounds, args.quick)
     coast_downs(args.quick)
 
 

@@ -117,16 +117,20 @@ class Engine:
         """Keys the workers are running or hold queued now."""
         return sorted({k for keys in self.client.processing().values() for k in keys})
 
-    def run(self, tasks, function=run_task):
+    def worker_addresses(self) -> list[str]:
+        return sorted(self.client.scheduler_info(n_workers=-1)["workers"])
+
+    def run(self, tasks, function=run_task, workers=None):
         """Submit every task under its key; yield ``(task, outcome)`` as they finish. ``outcome``
-        is the function's return value, or a :class:`TaskFailure`."""
+        is the function's return value, or a :class:`TaskFailure`. ``workers``: addresses the
+        tasks are restricted to (default: any worker)."""
         by_key = {}
         futures = []
         for task in tasks:
             if task.key in by_key:
                 continue
             by_key[task.key] = task
-            futures.append(self.client.submit(function, task, key=task.key, pure=False))
+            futures.append(self.client.submit(function, task, key=task.key, pure=False, workers=workers))
         pending = as_completed(futures, loop=self.client.loop, with_results=True, raise_errors=False)
         try:
             for future, outcome in pending:

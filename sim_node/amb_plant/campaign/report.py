@@ -340,7 +340,7 @@ def _sensitivity_section(data, metrics, out):
                 rho_map[cb][m, j] = res.statistic
                 levels = sorted(set(x))
                 s = _elasticity(levels, [np.median(y[x == v]) for v in levels])
-                cells.append(f"{res.statistic:+.2f} (p={res.pvalue:.2g}), S={_fmt(s)}")
+                cells.append(f"{res.statistic:+.2f} (p={res.pvalue:.2g}), S={'-' if s is None else f'{s:+.2f}'}")
             lines.append(f"| {label} | {cb.upper()} | " + " | ".join(cells) + " |")
     lines.append("")
     fig, axes = plt.subplots(1, len(data.catchers), figsize=(2.2 + 1.3 * len(keys) * len(data.catchers) + 4,

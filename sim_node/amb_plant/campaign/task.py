@@ -40,7 +40,7 @@ from ..truth import TRUTH_COLUMNS
 
 #: keys every row ends with (after the coordinates, amb-drop's summary and the new metrics)
 BOOKKEEPING_KEYS = ("after_drop_s", "coast_down_until_hz", "coast_down_max_s", "params_hash", "code_version",
-                    "task_wall_s", "worker", "worker_peak_rss_MB", "history_rows", "task_key")
+                    "task_wall_s", "task_cpu_s", "worker", "worker_peak_rss_MB", "history_rows", "task_key")
 
 _PLANT_ROOT = Path(__file__).resolve().parents[1]
 
@@ -168,6 +168,7 @@ def worker_name() -> str:
 def run_task(task: DropTask) -> dict:
     """Run one drop; ``{"row": dict, "history": dict or None}`` (module docstring)."""
     t0 = time.perf_counter()
+    c0 = time.process_time()
     params = parameters_from_tree(task.params_tree, task.params_hash)
     drop = run_streamed_drop(params, task.catcher, task.seed, task.duration, task.rtol, task.method)
     d = task.duration
@@ -181,6 +182,7 @@ def run_task(task: DropTask) -> dict:
         "params_hash": task.params_hash,
         "code_version": code_version(),
         "task_wall_s": time.perf_counter() - t0,
+        "task_cpu_s": time.process_time() - c0,
         "worker": worker_name(),
         "worker_peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "history_rows": drop.history_rows,
