@@ -16,7 +16,7 @@ def local_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("campaign_local")
     spec = write_spec(d / "small.yaml", SMALL)
     out = d / "out"
-    run = run_cmd(["amb-campaign", "run", spec, "--out", out, "--workers", 2])
+    run = run_cmd(["amb-campaign", "run", spec, "--out", out, "--workers", 2, "--save-histories"])
     return spec, out, run
 
 
@@ -46,12 +46,35 @@ def test_rerun_recomputes_nothing(local_run):
     spec, out, _ = local_run
     before = read_rows(out)
     mtime = (out / "results.parquet").stat().st_mtime_ns
-    run = run_cmd(["amb-campaign", "run", spec, "--out", out, "--workers", 2])
+    run = run_cmd(["amb-campaign", "run", spec, "--out", out, "--workers", 2, "--save-histories"])
     assert run.returncode == 0, run.stderr
     assert "8 done, 0 to run" in run.stderr
     assert "dask scheduler" not in run.stderr
     assert read_rows(out) == before
     assert (out / "results.parquet").stat().st_mtime_ns == mtime
+
+
+def test_histories_are_the_drops_full_records(local_run, tmp_path):
+    """--save-histories: one npz per drop, readable without pickle; for a fixed-length drop it
+    holds every output row, the record `amb-drop --save` writes for the same drop."""
+    _, out, _ = local_run
+    rows = read_rows(out)
+    row = next(r for r in rows if r["cb"] == "ddcb" and r["seed"] == 2 and r["contact.mu_dynamic"] == 0.05)
+    h = np.load(out / "histories" / f"{row['task_key']}.npz", allow_pickle=False)
+    assert len(list((out / "histories").glob("*.npz"))) == 8
+    assert h["truth"].shape == (row["history_rows"], len(h["columns"]))
+    assert set(h["whirl_class"]) <= {"free", "bouncing", "rolling contact", "forward whirl", "backward whirl"}
+    run = run_cmd(["amb-drop", "--cb", "ddcb", "--seed", 2, "--after-drop", 0.05, "--set", "contact.mu_dynamic=0.05",
+                   "--save", tmp_path / "ref.npz", "--quiet"])
+    assert run.returncode == 0, run.stderr
+    ref = np.load(tmp_path / "ref.npz", allow_pickle=True)
+    assert list(h["columns"]) == list(ref["columns"])
+    np.testing.assert_array_equal(h["truth"], ref["truth"])
+    assert float(h["t_cut"]) == float(ref["t_cut"])
+    contacts = int(np.count_nonzero((h["event_kind"] == list(h["event_kinds"]).index("contact")) & (h["event_cb"] == 0)))
+    assert contacts == row["impacts_left"]
+    ref_contacts = sum(1 for t, kind, cb in ref["events"] if kind == "contact" and cb == 0 and t >= float(ref["t_cut"]))
+    assert contacts == ref_contacts
 
 
 def test_status_counts_the_drops(local_run):

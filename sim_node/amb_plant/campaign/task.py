@@ -191,12 +191,15 @@ def run_task(task: DropTask) -> dict:
     history = None
     if task.save_history:
         r = drop.result
-        windows = [(cb, w.t0, w.t1, w.contact_fraction, w.whirl_ratio, w.kind)
-                   for cb, ws in drop.windows.items() for w in ws]
+        windows = [(cb, w) for cb, ws in drop.windows.items() for w in ws]
         history = {
             "t": r.t, "t_cut": r.t_cut, "truth": r.truth, "columns": np.array(TRUTH_COLUMNS),
             "event_t": drop.events["t"], "event_kind": drop.events["kind"], "event_cb": drop.events["cb"],
             "event_kinds": np.array(drop.events["kinds"]),
-            "whirl_windows": np.array(windows, dtype=object),
+            "whirl_cb": np.array([cb for cb, _ in windows], dtype=str),
+            "whirl_t0": np.array([w.t0 for _, w in windows]), "whirl_t1": np.array([w.t1 for _, w in windows]),
+            "whirl_contact_fraction": np.array([w.contact_fraction for _, w in windows]),
+            "whirl_ratio": np.array([w.whirl_ratio for _, w in windows]),
+            "whirl_class": np.array([w.kind for _, w in windows], dtype=str),
         }
     return {"row": row, "history": history}
