@@ -4,6 +4,7 @@ worker killed during a task, a driver interrupted (Ctrl-C) or killed (crash) lea
 row per drop; an unreachable scheduler is a clear error within the timeout, not a hang."""
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -11,6 +12,8 @@ import time
 
 import pytest
 from distributed import Client
+
+from amb_plant.campaign.cli import main
 
 from conftest import BIN, SMALL, assert_rows_match_reference, read_rows, run_cmd, write_spec
 
@@ -79,19 +82,31 @@ def _executing(client):
     return {w: keys for w, keys in client.run(executing).items() if keys}
 
 
-def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, tmp_path):
+def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, tmp_path, capsys):
     """SIGKILL a worker process while it executes a drop: the scheduler runs the drop again on
     a live worker (its nanny restarts the dead one), the driver writes one row for it, and the
-    campaign ends complete with one row per drop."""
+    campaign ends complete with one row per drop. Before the kill, `status` shows the drops
+    running and the live driver."""
     address, client = cluster
-    spec = write_spec(tmp_path / "k.yaml", {"catcher": "sdcb", "seeds": 4, "after_drop_s": 0.2})
+    spec = write_spec(tmp_path / "k.yaml", {"catcher": "sdcb", "seeds": 6, "after_drop_s": 0.3})
     out = tmp_path / "out"
     pids = client.run(os.getpid)
     driver = subprocess.Popen([str(BIN / "amb-campaign"), "run", str(spec), "--out", str(out), "--scheduler",
                                address, "--quiet"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while True:                                   # status sees the live driver and its drops
+        assert driver.poll() is None, driver.stderr.read()
+        assert time.monotonic() < deadline
+        if out.exists():
+            assert main(["status", str(out)]) == 0
+        text = capsys.readouterr().out
+        if re.search(r"running:\s+[1-9]", text):
+            break
+        time.sleep(0.2)
+    assert re.search(rf"running:\s+[1-9]\d*\s+\(driver pid {driver.pid}, dashboard http://127\.0\.0\.1:\d+/status\)",
+                     text), text
     victim = key = None
     seen = {}
-    deadline = time.monotonic() + 300
     while victim is None:
         assert driver.poll() is None, driver.stderr.read()
         assert time.monotonic() < deadline
@@ -106,8 +121,8 @@ def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, 
     _, err = driver.communicate(timeout=600)
     assert driver.returncode == 0, err
     rows = read_rows(out)
-    assert sorted(r["seed"] for r in rows) == [0, 1, 2, 3]
-    assert len({r["task_key"] for r in rows}) == 4
+    assert sorted(r["seed"] for r in rows) == list(range(6))
+    assert len({r["task_key"] for r in rows}) == 6
     rerun = [r for r in rows if r["task_key"] == key]
     assert len(rerun) == 1
     assert not rerun[0]["worker"].endswith(victim)           # it ran again on another (live) worker

@@ -19,6 +19,7 @@ import os
 import signal
 import socket
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -136,34 +137,47 @@ def _run_todo(args, store, todo, total, n_done) -> int:
     warned = set()
     progress = {"pid": os.getpid(), "host": socket.gethostname(), "started": started, "total": total,
                 "done_before": n_done, "to_run": len(todo)}
+    counts = {"finished": 0, "failed": 0}
+    lock = threading.Lock()
+
+    def publish(engine, **extra):
+        with lock:
+            store.write_json(store.progress, {**progress, **counts, "in_flight": engine.processing(),
+                                              "updated": time.time(), **extra})
     try:
         with Engine(workers=args.workers, scheduler=args.scheduler, connect_timeout=args.connect_timeout) as engine:
             progress.update(scheduler=engine.address, dashboard=engine.dashboard_link)
             _say(f"dask scheduler {engine.address}, {engine.n_workers()} workers; "
                  f"dashboard {engine.dashboard_link or '(none)'}")
             bar = tqdm(total=len(todo), desc="drops", unit="drop", file=sys.stderr, disable=args.quiet)
-            store.write_json(store.progress, {**progress, "finished": 0, "failed": 0, "in_flight": []})
-            for task, outcome in engine.run(todo):
-                if isinstance(outcome, TaskFailure):
-                    failed += 1
-                    store.write_failure(task.key, outcome.text, {"point": dict(task.point), "catcher": task.catcher,
-                                                                 "seed": task.seed})
-                    bar.write(f"{PROG}: drop {task.key} ({task.catcher}, seed {task.seed}, {dict(task.point)}) "
-                              f"failed: {outcome}")
-                else:
-                    row = outcome["row"]
-                    if outcome["history"] is not None:
-                        store.write_history(task.key, outcome["history"])
-                    store.write_row(row)
-                    if row["code_version"] != mine and row["worker"] not in warned:
-                        warned.add(row["worker"])
-                        bar.write(f"{PROG}: worker {row['worker']} runs other code ({row['code_version']}; "
-                                  f"this driver: {mine})")
-                finished += 1
-                bar.update(1)
-                bar.set_postfix(failed=failed)
-                store.write_json(store.progress, {**progress, "finished": finished, "failed": failed,
-                                                  "in_flight": engine.processing(), "updated": time.time()})
+            stop = threading.Event()
+            refresher = threading.Thread(target=_refresh, args=(stop, publish, engine), daemon=True)
+            refresher.start()
+            try:
+                for task, outcome in engine.run(todo):
+                    if isinstance(outcome, TaskFailure):
+                        failed += 1
+                        store.write_failure(task.key, outcome.text, {"point": dict(task.point),
+                                                                     "catcher": task.catcher, "seed": task.seed})
+                        bar.write(f"{PROG}: drop {task.key} ({task.catcher}, seed {task.seed}, "
+                                  f"{dict(task.point)}) failed: {outcome}")
+                    else:
+                        row = outcome["row"]
+                        if outcome["history"] is not None:
+                            store.write_history(task.key, outcome["history"])
+                        store.write_row(row)
+                        if row["code_version"] != mine and row["worker"] not in warned:
+                            warned.add(row["worker"])
+                            bar.write(f"{PROG}: worker {row['worker']} runs other code ({row['code_version']}; "
+                                      f"this driver: {mine})")
+                    finished += 1
+                    counts.update(finished=finished, failed=failed)
+                    bar.update(1)
+                    bar.set_postfix(failed=failed)
+                    publish(engine)
+            finally:
+                stop.set()
+                refresher.join()
             bar.close()
     except KeyboardInterrupt:
         _say(f"interrupted: {finished - failed} drops finished in this run are saved; "
@@ -178,6 +192,15 @@ def _run_todo(args, store, todo, total, n_done) -> int:
     _say(f"{finished - failed} drops in {wall:.1f} s ({3600 * (finished - failed) / max(wall, 1e-9):.0f} "
          f"drops/hour){f'; {failed} failed, see {store.failed}' if failed else ''}")
     return 1 if failed else 0
+
+
+def _refresh(stop, publish, engine, period=2.0):
+    """Keep progress.json's keys in flight current for `amb-campaign status` between results."""
+    while not stop.wait(period):
+        try:
+            publish(engine)
+        except Exception:        # the engine is closing; the driver writes the final state
+            return
 
 
 def _alive(pid: int) -> bool:
