@@ -4,7 +4,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).parent
-SCRIPTS = ["bench_physics.py", "bench_lockstep.py", "bench_recorder.py", "bench_campaign.py"]
+SCRIPTS = ["bench_physics.py", "bench_levitation.py", "bench_lockstep.py", "bench_recorder.py", "bench_relay.py",
+           "bench_qualify.py", "bench_foxglove.py", "bench_campaign.py"]
 
 failed = []
 for name in SCRIPTS:

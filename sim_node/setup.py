@@ -28,6 +28,7 @@ setup(
         "console_scripts": [
             "amb-drop = amb_plant.cli:main",
             "amb-campaign = amb_plant.campaign.cli:main",
+            "amb-qualify = amb_plant.qualify_cli:main",
             "sim_node = sim_node.sim:main",
             "amb-bench = sim_node.bringup:main",
         ],

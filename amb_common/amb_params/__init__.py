@@ -67,6 +67,11 @@ _SPECS: tuple[_Spec, ...] = (
     _f("amb.mu0_uH_per_m", "amb.mu0", 1e-6, *_POS, "uH/m"),
     _f("amb.air_gap_mm", "amb.air_gap", 1e-3, *_POS, "mm"),
     _f("amb.bias_current_A", "amb.bias_current", 1.0, 0.0, 50.0, "A", True),
+    _f("amb.command_current_limit_per_bias", "amb.command_current_limit_per_bias", 1.0, 0.0, 100.0, "x I0"),
+    _Spec("amb.force_model", "amb.force_model", 1.0, 0, 0, "", kind="choice", choices=("linear", "nonlinear")),
+    _f("amb.saturation_flux_density_T", "amb.saturation_flux_density", 1.0, 0.0, 10.0, "T", True),
+    _f("amb.amplifier_voltage_limit_V", "amb.amplifier_voltage_limit", 1.0, 0.0, 1e4, "V", True),
+    _f("amb.coil_resistance_ohm", "amb.coil_resistance", 1.0, 0.0, 1e3, "ohm", True),
     # controller
     _f("controller.Kp", "controller.kp", 1.0, 0.0, 1e3, "V/V", True),
     _f("controller.Ki_per_s", "controller.ki", 1.0, 0.0, 1e6, "1/s", True),
@@ -76,6 +81,8 @@ _SPECS: tuple[_Spec, ...] = (
     _f("controller.setpoint_V", "controller.setpoint", 1.0, -10.0, 10.0, "V", True),
     _f("controller.sample_rate_hz", "controller.sample_rate", 1.0, 1e3, 1e6, "Hz", True),
     _f("controller.current_limit_A", "controller.current_limit", 1.0, *_POS, "A"),
+    _Spec("controller.cut_reference", "controller.cut_reference", 1.0, 0, 0, "", kind="choice",
+          choices=("probe_centre", "mass_centre")),
     # probe
     _f("probe.sensitivity_V_per_mm", "probe.sensitivity", 1e3, *_POS, "V/mm"),
     _f("probe.noise_rms_mV", "probe.noise_rms", 1e-3, 0.0, 1e4, "mV", True),
@@ -116,7 +123,8 @@ _SPECS: tuple[_Spec, ...] = (
        "", True),
     # simulation
     _f("simulation.relative_tolerance", "simulation.rtol", 1.0, 1e-13, 1e-2, ""),
-    _Spec("simulation.method", "simulation.method", 1.0, 0, 0, "", kind="choice", choices=("DOPRI5", "BS3")),
+    _Spec("simulation.method", "simulation.method", 1.0, 0, 0, "", kind="choice",
+          choices=("DOPRI5", "BS3", "DOP853", "VERNER65", "ROS34PW2", "HYBRID")),   # integrate.tableaus.METHODS
     _f("simulation.output_rate_hz", "simulation.output_rate", 1.0, 1e2, 1e7, "Hz", True),
     _f("simulation.levitation_s", "simulation.levitation", 1.0, 0.0, 100.0, "s", True),
 )
@@ -198,6 +206,12 @@ class Parameters:
     def radial_clearance(self) -> float:
         """Rotor-inner race radial clearance R_b - R_r (m), eq. 11."""
         return self.contact.bore_radius - self.rotor.journal_radius
+
+    @property
+    def command_current_limit(self) -> float:
+        """Largest |i_c| (A) the plant accepts from a controller: amb.command_current_limit_per_bias x I0
+        (eq. 2's linear law needs |i_c| <= I0)."""
+        return self.amb.command_current_limit_per_bias * self.amb.bias_current
 
     def bearing_radial_clearance(self, layer: str) -> float:
         """Radial internal clearance of a bearing layer (m), used in eq. 19."""
@@ -310,8 +324,20 @@ def load_parameters(path: str | Path | None = None,
     return p
 
 
+#: Samples per revolution the power-cut trigger's one-revolution fit accepts
+#: (amb_control.synchronous.MIN_SAMPLES, MAX_SAMPLES; tests/physics/test_cut_trigger.py checks they agree).
+TRIGGER_SAMPLES_PER_REVOLUTION = (8, 1 << 22)
+
+
 def _check_consistency(p: Parameters) -> None:
     """Relations between parameters that single ranges cannot express."""
+    spin_hz = p.rotor.spin_speed / (2.0 * math.pi)
+    lo, hi = TRIGGER_SAMPLES_PER_REVOLUTION
+    if spin_hz > 0 and not lo <= round(p.controller.sample_rate / spin_hz) <= hi:
+        raise ParameterError(
+            f"rotor.spin_speed_hz = {p.raw['rotor']['spin_speed_hz']!r} at controller.sample_rate_hz = "
+            f"{p.raw['controller']['sample_rate_hz']!r} gives {p.controller.sample_rate / spin_hz:.3g} samples per "
+            f"revolution: the power-cut trigger accepts [{lo}, {hi}]")
     if p.radial_clearance <= 0.0:
         raise ParameterError(
             f"contact.bore_radius_mm = {p.raw['contact']['bore_radius_mm']!r} must exceed "

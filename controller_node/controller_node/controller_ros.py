@@ -8,16 +8,17 @@ embedded placement: same parameters, same services, same answers.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 
 from std_srvs.srv import Trigger
 
 from amb_control import PidGains
+from amb_control.lti import ControllerFileError, load_controller_file
 from amb_ros.lockstep import FAIL_SERVICE, RESTORE_SERVICE
 from amb_ros.rosparams import Spec, StartupError, declare, install_set_callback
 
 from .controller_core import ControllerCore, LevitationCriteria
+from .trigger_server import TriggerServer, Wait
 
 #: ROS parameter -> PidGains field
 GAIN_FIELDS = {
@@ -30,12 +31,20 @@ GAIN_FIELDS = {
     "current_limit_A": "current_limit",
 }
 CRITERIA_FIELDS = {"levitated_fraction": "fraction", "levitated_window_s": "window", "levitated_settle": "settle"}
+CONTROLLER_TYPES = ("pid", "transfer_function", "state_space")
+#: gains of the built-in PID; a controller from a file refuses changes of these
+PID_ONLY = ("kp", "ki_per_s", "kd_s", "tau_d_s", "amplifier_gain_A_per_V")
 
 
 def controller_specs(params, with_rate: bool = True) -> list[Spec]:
     """Parameters of the controller, defaults from the physics file (the paper's values)."""
     c = params.controller
     specs = [
+        Spec("controller_type", str, "pid", "", "control law: the paper's PID (kp ... below), or a "
+             "transfer_function / state_space from controller_file (README, controllers from a file)",
+             choices=CONTROLLER_TYPES, read_only=True),
+        Spec("controller_file", str, "", "", "controller file (YAML: type, domain, discretisation, num/den or "
+             "A/B/C/D, channels) for controller_type transfer_function or state_space", read_only=True),
         Spec("kp", float, c.kp, "V/V", "proportional gain Kp of G_c (eq. 3)", 0.0, 1e3),
         Spec("ki_per_s", float, c.ki, "1/s", "integral gain Ki of G_c (eq. 3)", 0.0, 1e6),
         Spec("kd_s", float, c.kd, "s", "derivative gain Kd of G_c (eq. 3)", 0.0, 1.0),
@@ -70,6 +79,26 @@ def controller_specs(params, with_rate: bool = True) -> list[Spec]:
     return specs
 
 
+def load_design(values: dict, sample_rate: float):
+    """The file controller named by ``controller_type``/``controller_file`` (None for the PID).
+
+    Raises StartupError with one line naming the file and the entry.
+    """
+    kind, path = values["controller_type"], values["controller_file"]
+    if kind == "pid":
+        if path:
+            raise StartupError(f"parameter 'controller_file' = {path!r} is not accepted with controller_type "
+                               f"'pid': set controller_type to transfer_function or state_space")
+        return None
+    if not path:
+        raise StartupError(f"parameter 'controller_file' = '' is not accepted: controller_type {kind!r} needs "
+                           f"a controller file")
+    try:
+        return load_controller_file(path, 1.0 / sample_rate, expected_type=kind)
+    except ControllerFileError as exc:
+        raise StartupError(str(exc)) from None
+
+
 def _limit_check(values: dict, current: dict) -> str | None:
     limit = values.get("current_limit_A", current.get("current_limit_A"))
     bias = values.get("bias_current_A", current.get("bias_current_A"))
@@ -82,7 +111,7 @@ def _limit_check(values: dict, current: dict) -> str | None:
 class ControllerServices:
     """Declares the controller parameters on ``node``, builds the core, serves fail/restore."""
 
-    def __init__(self, node, params, sample_rate: float | None = None, callback_group=None):
+    def __init__(self, node, params, sample_rate: float | None = None):
         self.node = node
         specs = controller_specs(params, with_rate=sample_rate is None)
         self.values = declare(node, specs)
@@ -97,15 +126,28 @@ class ControllerServices:
             raise StartupError(f"controller gains: {exc}") from None
         criteria = LevitationCriteria(params.radial_clearance,
                                       **{f: self.values[n] for n, f in CRITERIA_FIELDS.items()})
+        design = load_design(self.values, rate)
         self.core = ControllerCore(params, immediate_cut=self.values["immediate_cut"], criteria=criteria,
-                                   preload=self.values["integral_preload"], gains=gains)
+                                   preload=self.values["integral_preload"], gains=gains, design=design)
         self.core.auto_fail_at = self.values["auto_fail_at_s"] or None
-        install_set_callback(node, specs, self._apply, lambda proposed: _limit_check(proposed, self.values))
-        self.fail_srv = node.create_service(Trigger, FAIL_SERVICE, self._on_fail, callback_group=callback_group)
-        self.restore_srv = node.create_service(Trigger, RESTORE_SERVICE, self._on_restore,
-                                               callback_group=callback_group)
+        log = node.get_logger()
+        log.info(f"control law: {self.core.describe()}")
+        if design is not None and design.unstable:
+            log.warn(f"controller file {design.source}: {design.stability} (allowed; the loop may still be stable)")
+        install_set_callback(node, specs, self._apply, self._check_change)
+        # fail and restore wait seconds for the cut / levitation: served by a thread of their own
+        # (TriggerServer), so pending calls never hold the executor that runs parameters and diagnostics
+        self.server = TriggerServer(node, {FAIL_SERVICE: self._on_fail, RESTORE_SERVICE: self._on_restore})
 
     # ---- parameters -------------------------------------------------------------------
+    def _check_change(self, proposed: dict) -> str | None:
+        if self.core.design is not None:
+            bad = [n for n in proposed if n in PID_ONLY]
+            if bad:
+                return (f"parameter '{bad[0]}' does not apply: controller_type is {self.core.design.kind} "
+                        f"(file {self.core.design.source}); only setpoint_V and current_limit_A change")
+        return _limit_check(proposed, self.values)
+
     def _apply(self, changes: dict) -> None:
         self.values.update(changes)
         core = self.core
@@ -122,18 +164,18 @@ class ControllerServices:
                 core.relay.immediate = bool(changes["immediate_cut"])
         self.node.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
 
-    # ---- services -----------------------------------------------------------------------
-    def _wait(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self.core.lock:
-                if predicate():
-                    return True
-            time.sleep(0.002)
-        with self.core.lock:
-            return predicate()
+    # ---- services (answered by TriggerServer's thread, never in the executor) ---------------
+    def close(self) -> None:
+        """Stop serving fail/restore (before the node is destroyed)."""
+        self.server.close()
 
-    def _on_fail(self, request, response):
+    def _locked(self, predicate):
+        def check():
+            with self.core.lock:
+                return predicate()
+        return check
+
+    def _on_fail(self, request):
         core = self.core
         immediate = bool(self.values["immediate_cut"])
         with core.lock:
@@ -142,57 +184,58 @@ class ControllerServices:
             t_req = core.last_t
         how = "immediately (next sample)" if immediate else "at the next pass of the lowest orbit point"
         if answer == "already":
-            response.success = False
             if state == "cut":
-                response.message = (f"already failed: power cut at t={core.relay.cut_time:.6f} s "
-                                    f"(sample {core.cut_k}); call restore to re-levitate")
-            else:
-                response.message = "already failed: the cut is armed and waits for the lowest orbit point"
-            return response
+                return Trigger.Response(success=False, message=(
+                    f"already failed: power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}); "
+                    f"call restore to re-levitate"))
+            return Trigger.Response(success=False,
+                                    message="already failed: the cut is armed and waits for the lowest orbit point")
         self.node.get_logger().info(f"fail requested at t={t_req:.6f} s: cutting the power {how}")
-        if self._wait(lambda: core.state == "cut", float(self.values["fail_timeout_s"])):
-            response.success = True
-            where = "immediate cut" if immediate else "lowest orbit point"
-            response.message = (f"power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}, {where}; "
-                                f"requested at t={t_req:.6f} s)")
-            self.node.get_logger().info(response.message)
-        else:
-            response.success = False
-            response.message = (f"cut armed {how}, but it did not happen within {self.values['fail_timeout_s']:g} s "
-                                f"(wall clock): no sensor samples arriving? It stays armed")
-        return response
+        timeout = float(self.values["fail_timeout_s"])
 
-    def _on_restore(self, request, response):
+        def finish(cut: bool) -> Trigger.Response:
+            if not cut:
+                return Trigger.Response(success=False, message=(
+                    f"cut armed {how}, but it did not happen within {timeout:g} s (wall clock): no sensor "
+                    f"samples arriving? It stays armed"))
+            where = "immediate cut" if immediate else "lowest orbit point"
+            with core.lock:
+                message = (f"power cut at t={core.relay.cut_time:.6f} s (sample {core.cut_k}, {where}; "
+                           f"requested at t={t_req:.6f} s)")
+            self.node.get_logger().info(message)
+            return Trigger.Response(success=True, message=message)
+        return Wait(self._locked(lambda: core.state == "cut"), timeout, finish)
+
+    def _on_restore(self, request):
         core = self.core
         with core.lock:
             state = core.state
-            levitated = core.monitor.levitated
-            if state == "energised" and levitated:
-                response.success = True
-                response.message = (f"already levitated (power on; levitated since t={core.monitor.since:.6f} s, "
-                                    f"orbit radius {core.monitor.last_radius * 1e6:.1f} um)")
-                return response
+            if state == "energised" and core.monitor.levitated:
+                return Trigger.Response(success=True, message=(
+                    f"already levitated (power on; levitated since t={core.monitor.since:.6f} s, "
+                    f"orbit radius {core.monitor.last_radius * 1e6:.1f} um)"))
             if state != "energised":
                 core.restore()
             t0 = core.restored_at if state != "energised" else core.last_t
         if state != "energised":
             self.node.get_logger().info(f"restore: power on at t={t0:.6f} s, waiting for levitation")
         timeout = float(self.values["restore_timeout_s"])
-        ok = self._wait(lambda: core.state == "energised" and core.monitor.levitated, timeout)
-        with core.lock:
-            crit = core.monitor.criteria
-            radius = core.monitor.last_radius
-            since = core.monitor.since
-        if ok:
-            response.success = True
-            how = f"power restored at t={t0:.6f} s" if state != "energised" else "power was on, orbit settling"
-            response.message = (f"levitated at t={since:.6f} s ({how}; orbit radius "
-                                f"{radius * 1e6:.1f} um <= {crit.fraction:g} x clearance "
-                                f"{crit.clearance * 1e6:.0f} um, settled)")
-        else:
-            r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
-            response.success = False
-            response.message = (f"power restored at t={t0:.6f} s, but the rotor was not levitated within "
-                                f"{timeout:g} s (wall clock); orbit radius {r}")
-        self.node.get_logger().info("restore: " + response.message)
-        return response
+
+        def finish(ok: bool) -> Trigger.Response:
+            with core.lock:
+                crit = core.monitor.criteria
+                radius = core.monitor.last_radius
+                since = core.monitor.since
+            if ok:
+                how = f"power restored at t={t0:.6f} s" if state != "energised" else "power was on, orbit settling"
+                response = Trigger.Response(success=True, message=(
+                    f"levitated at t={since:.6f} s ({how}; orbit radius {radius * 1e6:.1f} um <= "
+                    f"{crit.fraction:g} x clearance {crit.clearance * 1e6:.0f} um, settled)"))
+            else:
+                r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
+                response = Trigger.Response(success=False, message=(
+                    f"power restored at t={t0:.6f} s, but the rotor was not levitated within {timeout:g} s "
+                    f"(wall clock); orbit radius {r}"))
+            self.node.get_logger().info("restore: " + response.message)
+            return response
+        return Wait(self._locked(lambda: core.state == "energised" and core.monitor.levitated), timeout, finish)

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from amb_control.relay import LOCK_PATIENCE_REVOLUTIONS
+
 from .elements.hertz import ISO76_STATIC_LIMIT_BALL_PA, bearing_layer
 from .elements.laws import cage_speeds
 from .metrics import max_temperature_rise
@@ -318,10 +320,13 @@ def run_streamed_drop(params, catcher="ddcb", seed=0, duration: Duration = Durat
     recorder = StreamingRecorder(1.0 / params.simulation.output_rate, plant.t, observer.add)
     levitate(plant, ctrl, PRE_TRIGGER_S, recorder)
     ctrl.relay.request_cut()
-    limit = plant.t + 2 * math.pi / max(params.rotor.spin_speed, 1.0) + 2 * ts
+    # as run_drop: one revolution plus a sample once the relay's fit is locked, at most
+    # LOCK_PATIENCE_REVOLUTIONS more without lock
+    revolutions = 2 + LOCK_PATIENCE_REVOLUTIONS
+    limit = plant.t + revolutions * 2 * math.pi / max(params.rotor.spin_speed, 1.0) + 2 * ts
     while ctrl.relay.state != "cut":
         if plant.t > limit:
-            raise RuntimeError("the orbit's lowest point was not found within one revolution")
+            raise RuntimeError(f"the orbit's lowest point was not found within {revolutions} revolutions")
         ctrl.step(plant)
         if ctrl.relay.state == "cut":
             break

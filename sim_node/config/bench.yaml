@@ -26,11 +26,15 @@
     truth_period_s: 0.001         # truth/signals batch period (one row per control sample)
     state_period_s: 0.001         # joint states, contact wrenches, journal positions
     duration_s: 0.0               # 0 = run until stopped
-    command_current_limit_A: 10.0
+    # command_current_limit_A: refuse commands above it; unset = paper.yaml
+    # amb.command_current_limit_per_bias x amb.bias_current_A (= I0 = 1 A, where eq. 2's linear law ends)
     startup_subscribers: 0        # lockstep: wait for this many sensor_voltage readers before sample 0
+    startup_recorders: 0          # every mode: wait for this many truth/loop readers (recorders) before sample 0; amb-bench sets 1 with daq_node
 
 /**/controller_node:
   ros__parameters:
+    controller_type: pid          # pid (the paper's, gains below) | transfer_function | state_space
+    controller_file: ""           # the law of transfer_function / state_space (README, controllers from a file)
     # PID gains and amplifier: defaults from paper.yaml (controller.*, amb.bias_current_A); set
     # them here only to depart from the paper, e.g.
     #   kp: 2.3                     # V/V      ki_per_s: 10.0   # 1/s     kd_s: 0.0014   # s

@@ -25,8 +25,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from amb_params import load_parameters
 
-from ..model.plant import Plant
-from ..streamed_drop import DropObserver, Duration, StreamingRecorder
+from ..streamed_drop import Duration, run_streamed_drop
 from .task import code_version, run_task
 
 
@@ -45,16 +44,10 @@ class WarmUp(WorkerPlugin):
 
 
 def warm_up() -> None:
-    """Touch every compiled function a drop uses (stepper, batch outputs, laws)."""
-    params = load_parameters()
-    plant = Plant(params, "ddcb", seed=0)
-    plant.set_spin_speed(params.rotor.spin_speed)
-    observer = DropObserver(params, "ddcb", Duration(after_drop_s=1e-4))
-    recorder = StreamingRecorder(1.0 / params.simulation.output_rate, plant.t, observer.add)
-    observer.t_cut = 0.0
-    plant.advance(2e-5, recorder)
-    observer.process()
-    code_version()          # git describe and the source hash, once per worker
+    """Run a 1 ms drop: loads every compiled function a drop uses (the compiled levitation loop,
+    stepper, batch outputs, laws) from numba's cache, and computes the code version once."""
+    run_streamed_drop(load_parameters(), "ddcb", 0, Duration(after_drop_s=1e-3))
+    code_version()
 
 
 class Engine:

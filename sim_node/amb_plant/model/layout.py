@@ -5,13 +5,19 @@ says which entry is what. Module-level integers are compile-time constants for n
 
 State y (SI): rotor block, then one block per catcher bearing (0 = left at z = -l_b,
 1 = right at z = +l_b).
+
+The rotor's (x, y) is its geometric centre (the spin axis, the centre of the journal and probe
+surfaces) at the axial station of the mass centre, z = 0, not the barycentre: eq. 6 applies the
+unbalance as a force m_r e_r w^2 (cos theta_r, sin theta_r) on it, which is the equation of motion
+of the geometric centre (the paper calls its x "the barycenter"). The barycentre is at
+(x + e_r cos theta_r, y + e_r sin theta_r); at 200 Hz its orbit leads this one by 41.2 deg.
 """
 from __future__ import annotations
 
 import numpy as np
 
 # ---- rotor block ------------------------------------------------------------------------
-X, Y, TILT_X, TILT_Y = 0, 1, 2, 3            # mass-centre displacement (m), tilts (rad)
+X, Y, TILT_X, TILT_Y = 0, 1, 2, 3            # geometric centre at z = 0 (m, see above), tilts (rad)
 VX, VY, TILT_RATE_X, TILT_RATE_Y = 4, 5, 6, 7
 SPIN_ANGLE, SPIN_SPEED = 8, 9                # theta_r (rad), omega = d theta_r/dt (rad/s)
 ROTOR_SIZE = 10
@@ -35,10 +41,13 @@ def cb_index(cb: int, offset: int) -> int:
 
 
 # ---- inputs u (zero-order hold over an advance) -------------------------------------------
-# control currents i_c of the four AMB axes x1, y1, x2, y2 (A), then their power switches zeta
+# control currents i_c of the four AMB axes x1, y1, x2, y2 (A), then their power switches zeta,
+# then the disturbance forces F_d at the AMB planes (N, x1 y1 x2 y2; the excitation's injection
+# point at the plant input, ISO 14839-3; zero unless an excitation drives them)
 U_CURRENT = 0
 U_ZETA = 4
-N_INPUT = 8
+U_FORCE = 8
+N_INPUT = 12
 
 # ---- contact modes (one per catcher bearing) ----------------------------------------------
 MODE_FREE = 0          # no rotor-inner race contact
@@ -51,6 +60,9 @@ _P_NAMES = (
     "rotor_mass", "rotor_transverse_moi", "rotor_polar_moi", "unbalance_eccentricity",
     "journal_radius", "amb_offset", "cb_offset", "gravity_x", "gravity_y",
     "amb_k_x", "amb_k_i",
+    # magnet force law: 0 linear (eq. 2), 1 the differential pair (amb_plant.elements.amb)
+    "amb_nonlinear", "amb_pair_constant", "amb_bias_current", "amb_air_gap", "amb_saturation_flux",
+    "amb_flux_per_ampere_turn",
     "contact_stiffness", "contact_damping_factor", "bore_radius", "radial_clearance",
     "mu_dynamic", "mu_static", "stick_relaxation_time",
     "inner_race_mass", "inner_race_moi", "mid_race_mass", "mid_race_moi",
