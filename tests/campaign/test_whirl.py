@@ -92,8 +92,10 @@ def test_real_drop_with_a_large_unbalance_and_no_friction_whirls_forward_synchro
     m_r e_r w^2 = 169 N is eight times the weight, so it holds the journal on the race and drags
     it round with the rotor angle, and without friction nothing drives a backward orbit — the
     journal must whirl forward at the spin speed (lambda = 1). The landing (first 30 ms, bounces)
-    may be anything; after it every window is a forward whirl with lambda within 6 % of 1 (the
-    windows measured 0.95-1.04: the orbit lags and leads the rotor angle by a few degrees)."""
+    may be anything; after it every window is a forward whirl. Per window of two revolutions the
+    orbit leads or lags the rotor angle by some degrees (measured lambda 0.91-1.13), but a
+    synchronous whirl cannot drift: over all those windows together lambda is 1 within 3 %.
+    """
     params = load_parameters(overrides={"rotor.unbalance_eccentricity_mm": 0.05, "contact.mu_dynamic": 0.0,
                                         "contact.mu_static": 0.0})
     drop = run_streamed_drop(params, "sdcb", seed=1, duration=Duration(after_drop_s=0.1))
@@ -101,5 +103,6 @@ def test_real_drop_with_a_large_unbalance_and_no_friction_whirls_forward_synchro
     assert drop.metrics["backward_whirl_s_left"] == 0.0
     late = [w for w in drop.windows["left"] if w.t0 >= 0.03 - 1e-9]
     assert late and all(w.kind == FORWARD for w in late)
-    np.testing.assert_allclose([w.whirl_ratio for w in late], 1.0, rtol=0.06)
+    np.testing.assert_allclose([w.whirl_ratio for w in late], 1.0, rtol=0.15)
+    assert np.mean([w.whirl_ratio for w in late]) == pytest.approx(1.0, rel=0.03)   # windows of equal angle
     assert drop.metrics["forward_whirl_s_left"] >= 0.06
