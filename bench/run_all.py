@@ -5,7 +5,7 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 SCRIPTS = ["bench_physics.py", "bench_levitation.py", "bench_lockstep.py", "bench_recorder.py", "bench_relay.py",
-           "bench_qualify.py", "bench_foxglove.py"]
+           "bench_qualify.py", "bench_foxglove.py", "bench_campaign.py"]
 
 failed = []
 for name in SCRIPTS:
