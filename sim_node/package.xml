@@ -31,7 +31,7 @@
   <!-- the launch file (bench.launch.py) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- no rosdep key: numba (pip, requirements-ros.txt) -->
+  <!-- no rosdep key: numba, dask, distributed, pyarrow (pip, requirements-ros.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 
