@@ -9,12 +9,13 @@ rosdep key) or be listed, pinned as in constraints.txt, in requirements-ros.txt.
 """
 from __future__ import annotations
 
-import ast
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+
+from _imports import absolute_imports
 
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "ros_ws" / "src"
@@ -45,21 +46,10 @@ WORKSPACE_MODULES = {p.parent.name for d, _ in PACKAGES.values() for p in d.glob
 
 def _third_party_imports(pkg_dir: Path) -> dict[str, str]:
     found = {}
-    for path in sorted(pkg_dir.rglob("*.py")):
-        rel = path.relative_to(pkg_dir)
-        if rel.parts[0] in ("test", "build") or path.name == "setup.py":
-            continue
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                mods = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                mods = [node.module]
-            else:
-                continue
-            for mod in mods:
-                top = mod.split(".")[0]
-                if top not in sys.stdlib_module_names and top not in WORKSPACE_MODULES:
-                    found.setdefault(top, str(rel))
+    for path, mod in absolute_imports(pkg_dir, skip_parts=("test", "build")):
+        top = mod.split(".")[0]
+        if path.name != "setup.py" and top not in sys.stdlib_module_names and top not in WORKSPACE_MODULES:
+            found.setdefault(top, str(path.relative_to(pkg_dir)))
     return found
 
 

@@ -8,7 +8,6 @@ because `make setup` installs every package into one venv; on a ROS machine it b
 """
 from __future__ import annotations
 
-import ast
 import graphlib
 import subprocess
 import sys
@@ -17,6 +16,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+
+from _imports import absolute_imports
 
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "ros_ws" / "src"
@@ -51,21 +52,10 @@ def _declared(name: str) -> set[str]:
 def _imported(name: str) -> dict[str, list[str]]:
     """Workspace package -> files of ``name`` importing it (every import statement, lazy ones too)."""
     found: dict[str, list[str]] = {}
-    pkg_dir = PACKAGES[name]
-    for path in sorted(pkg_dir.rglob("*.py")):
-        if "build" in path.relative_to(pkg_dir).parts:
-            continue
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                mods = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                mods = [node.module]
-            else:
-                continue
-            for mod in mods:
-                owner = OWNER.get(mod.split(".")[0])
-                if owner is not None and owner != name:
-                    found.setdefault(owner, []).append(str(path.relative_to(ROOT)))
+    for path, mod in absolute_imports(PACKAGES[name]):
+        owner = OWNER.get(mod.split(".")[0])
+        if owner is not None and owner != name:
+            found.setdefault(owner, []).append(str(path.relative_to(ROOT)))
     return found
 
 
