@@ -160,6 +160,25 @@ def prepare_levitated(params, catcher="ddcb", seed=0, rtol=None, method=None, sa
     return plant, controller
 
 
+def cut_at_lowest_point(plant: Plant, controller: EmbeddedController, recorder=None) -> float:
+    """Request the power cut and run the loop sample by sample until the relay opens; returns the
+    cut time (s). The relay cuts one revolution plus a sample after a locked fit; a fit that
+    re-tunes to the running speed refills one revolution, one without lock gives up after
+    LOCK_PATIENCE_REVOLUTIONS (then cuts)."""
+    ts = controller.sample_time
+    controller.relay.request_cut()
+    revolutions = 2 + LOCK_PATIENCE_REVOLUTIONS
+    limit = plant.t + revolutions * 2 * math.pi / max(plant.params.rotor.spin_speed, 1.0) + 2 * ts
+    while controller.relay.state != "cut":
+        if plant.t > limit:
+            raise RuntimeError(f"the orbit's lowest point was not found within {revolutions} revolutions")
+        controller.step(plant)
+        if controller.relay.state == "cut":
+            break
+        plant.advance(plant.t + ts, recorder)
+    return plant.t
+
+
 def run_drop(params, catcher="ddcb", seed=0, after_drop=0.5, rtol=None, method=None, pre_trigger=0.005,
              output_rate=None, progress=None, sample_rate=None) -> DropResult:
     """Levitate, cut at the lowest orbit point, integrate ``after_drop`` seconds of the drop.
@@ -168,27 +187,13 @@ def run_drop(params, catcher="ddcb", seed=0, after_drop=0.5, rtol=None, method=N
     ``params.simulation.output_rate``) starts ``pre_trigger`` seconds before the cut.
     """
     plant, ctrl = prepare_levitated(params, catcher, seed, rtol, method, sample_rate)
-    ts = ctrl.sample_time
     rate = output_rate or params.simulation.output_rate
     w0 = time.perf_counter()
     settle = params.simulation.levitation
     levitate(plant, ctrl, max(settle - pre_trigger, 0.0))
     recorder = Recorder(1.0 / rate, plant.t)
     levitate(plant, ctrl, pre_trigger, recorder)
-    ctrl.relay.request_cut()
-    # wait for the lowest point: one revolution plus a sample once the fit is locked; a fit that
-    # re-tunes to the running speed refills one revolution, one without lock gives up after
-    # LOCK_PATIENCE_REVOLUTIONS (then cuts)
-    revolutions = 2 + LOCK_PATIENCE_REVOLUTIONS
-    limit = plant.t + revolutions * 2 * math.pi / max(params.rotor.spin_speed, 1.0) + 2 * ts
-    while ctrl.relay.state != "cut":
-        if plant.t > limit:
-            raise RuntimeError(f"the orbit's lowest point was not found within {revolutions} revolutions")
-        ctrl.step(plant)
-        if ctrl.relay.state == "cut":
-            break
-        plant.advance(plant.t + ts, recorder)
-    t_cut = plant.t
+    t_cut = cut_at_lowest_point(plant, ctrl, recorder)
     levitation_wall = time.perf_counter() - w0
     stats0 = plant.stats.copy()
     w1 = time.perf_counter()

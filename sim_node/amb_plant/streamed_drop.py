@@ -37,14 +37,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from amb_control.relay import LOCK_PATIENCE_REVOLUTIONS
-
 from .elements.hertz import ISO76_STATIC_LIMIT_BALL_PA, bearing_layer
 from .elements.laws import cage_speeds
 from .metrics import max_temperature_rise
 from .model import layout as L
 from .model.plant import Recorder
-from .scenario import DropResult, levitate, prepare_levitated
+from .scenario import DropResult, cut_at_lowest_point, levitate, prepare_levitated
 from .summary import summarise
 from .truth import CB_NAMES, COLUMN, truth_rows
 from .whirl import WhirlClassifier, summarise_windows
@@ -314,24 +312,11 @@ def run_streamed_drop(params, catcher="ddcb", seed=0, duration: Duration = Durat
                          f"{params.rotor.spin_speed / (2 * math.pi):g} Hz")
     plant, ctrl = prepare_levitated(params, catcher, seed, rtol, method)
     observer = DropObserver(params, catcher, duration)
-    ts = ctrl.sample_time
     w0 = time.perf_counter()
     levitate(plant, ctrl, max(params.simulation.levitation - PRE_TRIGGER_S, 0.0))
     recorder = StreamingRecorder(1.0 / params.simulation.output_rate, plant.t, observer.add)
     levitate(plant, ctrl, PRE_TRIGGER_S, recorder)
-    ctrl.relay.request_cut()
-    # as run_drop: one revolution plus a sample once the relay's fit is locked, at most
-    # LOCK_PATIENCE_REVOLUTIONS more without lock
-    revolutions = 2 + LOCK_PATIENCE_REVOLUTIONS
-    limit = plant.t + revolutions * 2 * math.pi / max(params.rotor.spin_speed, 1.0) + 2 * ts
-    while ctrl.relay.state != "cut":
-        if plant.t > limit:
-            raise RuntimeError(f"the orbit's lowest point was not found within {revolutions} revolutions")
-        ctrl.step(plant)
-        if ctrl.relay.state == "cut":
-            break
-        plant.advance(plant.t + ts, recorder)
-    t_cut = plant.t
+    t_cut = cut_at_lowest_point(plant, ctrl, recorder)
     observer.t_cut = t_cut
     plant.events.clear()                    # only the drop's events are kept
     levitation_wall = time.perf_counter() - w0
