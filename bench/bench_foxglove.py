@@ -1,11 +1,14 @@
 """Live-view benchmark: lockstep samples per wall second with and without the Foxglove live view.
 
-One lockstep run (sim_node + controller_node, levitated, as ``amb-bench up`` starts them: no
-CPU pinning, no busy polling), measured in alternating phases of ``--phase`` wall seconds
-(off, on, on, off, ...: this shared machine's load drifts from second to second, so each "on"
-phase is compared with the "off" phase next to it):
+One lockstep run (sim_node + controller_node + daq_node, levitated, as ``amb-bench up`` starts
+them: no CPU pinning, no busy polling; ``--no-daq`` leaves daq_node out, as ``amb-bench up
+--no-daq``), measured in alternating phases of ``--phase`` wall seconds (off, on, on, off, ...:
+this shared machine's load drifts from second to second, so each "on" phase is compared with the
+"off" phase next to it). Single 4-5 s windows of the same loop scatter by +-15 % here with no
+viewer at all, so a 5 % effect needs many pairs: 24 by default, with a bootstrap interval of the
+median ratio printed beside it.
 
-* off: nothing else runs;
+* off: the loop's nodes only;
 * on: daq_node's foxglove_bridge runs (started for the phase, stopped after it) with a Foxglove
   WebSocket client subscribed to every channel (a browser's stand-in: it receives and counts),
   so every bridged topic is forwarded; the phase is measured from ``--settle`` s after the
@@ -22,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import socket
 import statistics
 import sys
@@ -186,16 +190,20 @@ def phase_off(clock, length, settle):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pairs", type=int, default=8, help="off/on pairs (medians are reported)")
-    ap.add_argument("--phase", type=float, default=5.0, help="wall seconds measured per phase")
+    ap.add_argument("--pairs", type=int, default=24, help="off/on pairs (medians are reported)")
+    ap.add_argument("--phase", type=float, default=4.0, help="wall seconds measured per phase")
     ap.add_argument("--settle", type=float, default=3.0,
                     help="wall seconds left out at a phase's start (the bridge's start-up and DDS discovery)")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("AMB_BENCH_DOMAIN", "198")))
+    ap.add_argument("--no-daq", action="store_true",
+                    help="run the loop without daq_node (amb-bench up --no-daq); default: with it, as amb-bench up")
     args = ap.parse_args(argv)
     rate_hz = load_parameters().controller.sample_rate
+    nodes = ("sim_node", "controller_node") + (() if args.no_daq else ("daq_node",))
     print(f"live-view benchmark: {args.pairs} off/on pairs of {args.phase:g} s wall in one lockstep run "
-          f"(levitated, {rate_hz:g} Hz), ROS_DOMAIN_ID {args.domain}, no pinning (as amb-bench up)", flush=True)
-    loop = Bench(nodes=("sim_node", "controller_node"), env=_env(args.domain), out=False)
+          f"(levitated, {rate_hz:g} Hz), nodes {', '.join(nodes)}, ROS_DOMAIN_ID {args.domain}, no pinning "
+          f"(as amb-bench up)", flush=True)
+    loop = Bench(nodes=nodes, env=_env(args.domain), out=False)
     loop.start()
     clock = SimClock(args.domain)
     pairs = []
@@ -223,12 +231,19 @@ def main(argv=None) -> int:
         clock.close()
         loop.stop()
     med = statistics.median
-    ratio = med(b / a for a, b, _m, _c in pairs)
+    ratios = [b / a for a, b, _m, _c in pairs]
+    ratio = med(ratios)
+    # 95 % bootstrap interval of the median ratio: how far the pairs' scatter lets the figure move
+    rng = random.Random(12)
+    boot = sorted(med(rng.choices(ratios, k=len(ratios))) for _ in range(4000))
+    low, high = boot[int(0.025 * len(boot))], boot[int(0.975 * len(boot)) - 1]
     print()
     print(f"{'lockstep, levitated, without live view':44s} {med(p[0] for p in pairs):8.0f} samples/s")
     print(f"{'lockstep, levitated, with live view':44s} {med(p[1] for p in pairs):8.0f} samples/s  "
           f"= {100 * ratio:.1f} % (median of the pairs' ratios; range {100 * min(b / a for a, b, *_ in pairs):.0f}"
-          f"-{100 * max(b / a for a, b, *_ in pairs):.0f} %) [target >= 95 %: {'PASS' if ratio >= 0.95 else 'MISS'}]")
+          f"-{100 * max(b / a for a, b, *_ in pairs):.0f} %, 95 % bootstrap interval of the median "
+          f"{100 * low:.1f}-{100 * high:.1f} %) [target >= 95 %: {'PASS' if ratio >= 0.95 else 'MISS'}"
+          f"{'' if (low >= 0.95) == (ratio >= 0.95) else ', not resolved by this many pairs'}]")
     print(f"{'messages to the viewer per wall second':44s} {med(p[2] for p in pairs):8.0f}")
     print(f"{'foxglove_bridge CPU (share of one core)':44s} {100 * med(p[3] for p in pairs):8.0f} %")
     return 0

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+import yaml
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.parameter import Parameter
@@ -179,8 +180,6 @@ def install_set_callback(node, specs: list[Spec], apply: Callable[[dict], None],
 
 def physics_overrides(entries: list[str]) -> dict:
     """``["contact.mu_dynamic=0.05", ...]`` -> {key: value} (values parsed as YAML scalars)."""
-    import yaml
-
     out = {}
     for entry in entries:
         if not entry.strip():

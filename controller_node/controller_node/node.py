@@ -23,7 +23,13 @@ import math
 import sys
 import time
 
-from amb_ros.diagnostics import publisher_clash
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.qos import QoSProfile
+from std_msgs.msg import Float64MultiArray
+
+from amb_ros import diagnostics, lockstep
 from amb_ros.rosparams import declare, load_physics, physics_specs
 from amb_ros.runner import run_node
 
@@ -32,24 +38,15 @@ from .controller_ros import ControllerServices
 
 class ControllerNode:
     def __init__(self, node):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.clock import Clock, ClockType
-        from rclpy.qos import QoSProfile
-        from std_msgs.msg import Float64MultiArray
-
-        from amb_ros import lockstep as LS
-
         self.node = node
         self.log = node.get_logger()
-        self.LS = LS
         values = declare(node, physics_specs())
         self.params = load_physics(values)
         self.services = ControllerServices(node, self.params)
         self.core = self.services.core
         self.rate = float(self.services.values["sample_rate_hz"])
-        self.Float64MultiArray = Float64MultiArray
-        self.inbox = LS.Inbox(node, Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
-        self.pub = node.create_publisher(Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
+        self.inbox = lockstep.Inbox(node, Float64MultiArray, lockstep.SENSOR_TOPIC, lockstep.LOOP_QOS)
+        self.pub = node.create_publisher(Float64MultiArray, lockstep.COMMAND_TOPIC, lockstep.LOOP_QOS)
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self.stop_requested = False
         self.last_reply: list | None = None
@@ -61,8 +58,6 @@ class ControllerNode:
         self.log.info(f"controller ready: {self.rate:g} Hz, {self.core.describe()}")
 
     def publish_diagnostics(self):
-        from builtin_interfaces.msg import Time
-        from amb_ros import diagnostics as D
         st = self.stats
         now = time.monotonic()
         t0, n0 = self._mark
@@ -72,19 +67,19 @@ class ControllerNode:
         with core.lock:
             state, lev, radius, t = core.state, core.monitor.levitated, core.monitor.last_radius, core.last_t
         silent = None if st["last_sample_wall"] is None else now - st["last_sample_wall"]
-        counts, clash = publisher_clash(self.node, (self.inbox.sub.topic_name, self.pub.topic_name))
+        counts, clash = diagnostics.publisher_clash(self.node, (self.inbox.sub.topic_name, self.pub.topic_name))
         if clash:
-            level, message = D.ERROR, clash
+            level, message = diagnostics.ERROR, clash
         elif st["rate_mismatch"]:
-            level, message = D.WARN, st["rate_mismatch"]
+            level, message = diagnostics.WARN, st["rate_mismatch"]
         elif st["refused"]:
-            level, message = D.WARN, f"{st['refused']} sensor samples refused: {st['last_refusal']}"
+            level, message = diagnostics.WARN, f"{st['refused']} sensor samples refused: {st['last_refusal']}"
         elif silent is None:
-            level, message = D.WARN, "no sensor samples yet"
+            level, message = diagnostics.WARN, "no sensor samples yet"
         elif silent > 2.0:
-            level, message = D.WARN, f"no sensor samples for {silent:.1f} s"
+            level, message = diagnostics.WARN, f"no sensor samples for {silent:.1f} s"
         else:
-            level, message = D.OK, f"power {state}, {'levitated' if lev else 'not levitated'}"
+            level, message = diagnostics.OK, f"power {state}, {'levitated' if lev else 'not levitated'}"
         values = dict(power=state, levitated=lev, orbit_radius_um=radius * 1e6 if not math.isnan(radius) else "n/a",
                       sim_time_s=t, samples=st["samples"], samples_per_wall_s=st["rate"],
                       duplicate_samples=st["duplicates"], refused_samples=st["refused"],
@@ -93,19 +88,19 @@ class ControllerNode:
                       **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
         ns = 0 if math.isnan(t) else int(round(t * 1e9))
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        self.diag_pub.publish(D.array(stamp, [D.status("amb/controller_node: loop", level, message, values)]))
+        status = diagnostics.status("amb/controller_node: loop", level, message, values)
+        self.diag_pub.publish(diagnostics.array(stamp, [status]))
 
     def close(self) -> None:
         """Before the node goes (amb_ros.runner): stop serving fail/restore."""
         self.services.close()
 
     def run(self) -> int:
-        LS = self.LS
         core = self.core
         inbox = self.inbox
         pub = self.pub
         st = self.stats
-        msg_out = self.Float64MultiArray()
+        msg_out = Float64MultiArray()
         ts = 1.0 / self.rate
         last_t = None
         while not self.stop_requested:
@@ -115,13 +110,13 @@ class ControllerNode:
             st["last_sample_wall"] = time.monotonic()
             data = msg.data
             try:
-                k, t, volts = LS.check_sensor(data)
-            except LS.BadMessage as exc:
+                k, t, volts = lockstep.check_sensor(data)
+            except lockstep.BadMessage as exc:
                 st["refused"] += 1
                 st["last_refusal"] = str(exc)
                 if st["refused"] <= 5:
                     self.log.warn(f"refused sensor sample: {exc}")
-                kk = LS.sample_index_of(data)
+                kk = lockstep.sample_index_of(data)
                 if kk is not None and self.last_reply is not None:
                     reply = list(self.last_reply)
                     reply[0] = float(kk)

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from amb_params import load_parameters
+
 from . import metrics as M
 from .bagread import load_run, window_coverage
 
@@ -40,7 +42,6 @@ def _geometry(run):
     c = run.custom
     if "journal_radius_m" in c and "bore_radius_m" in c:
         return float(c["journal_radius_m"]), float(c["bore_radius_m"])
-    from amb_plant import load_parameters
     p = load_parameters()
     return p.rotor.journal_radius, p.contact.bore_radius
 
@@ -53,7 +54,6 @@ def _cb_extrapolation(run):
     if "sensor_offset_m" in c and "cb_offset_m" in c:
         ls, lb = float(c["sensor_offset_m"]), float(c["cb_offset_m"])
     else:
-        from amb_plant import load_parameters
         p = load_parameters()
         ls, lb = p.rotor.sensor_offset, p.rotor.cb_offset
     d = run.displacement
@@ -136,9 +136,10 @@ def loop_record(run) -> dict:
 
 # -------------------------------------------------------------------------------- figures
 def _plt():
+    # lazy: matplotlib (~1 s) only when a figure is drawn, and its Agg backend chosen before pyplot loads
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt        # after use("Agg")
     return plt
 
 

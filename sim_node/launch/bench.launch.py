@@ -26,7 +26,7 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from sim_node.bringup import network_env
+from sim_node.network import network_env
 
 
 def network_actions(profile):

@@ -13,7 +13,7 @@ grace periods). If one node exits, it says which one, with its exit code and las
 and stops the others. The launch file ``launch/bench.launch.py`` starts the same nodes with the
 same file for users with a ROS install.
 
-The bench is closed to other machines by default (:func:`network_env`): discovery on the machine
+The bench is closed to other machines by default (:func:`sim_node.network.network_env`): discovery on the machine
 only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and Fast DDS transports on loopback and shared
 memory only (``config/fastdds_localhost.xml``). ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, or a peer in
 ROS_STATIC_PEERS, opens it on purpose.
@@ -21,15 +21,23 @@ ROS_STATIC_PEERS, opens it on purpose.
 from __future__ import annotations
 
 import argparse
-import json
+import ctypes
+import importlib.util
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections import deque
 from pathlib import Path
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+
+from .graph_client import Client, RecorderWatch, refuse_if_bench_running, wait_for_recorder
+from .network import PROFILE_VARS, default_params_file, network_env, network_summary
 
 NODES = {
     "sim_node": "sim_node.sim",
@@ -38,106 +46,7 @@ NODES = {
     "foxglove_bridge": "daq_node.foxglove_bridge",      # only with amb-bench up --foxglove
 }
 
-
-def default_params_file() -> Path:
-    """config/bench.yaml: the installed share/sim_node copy if ROS knows the package, else the source."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        p = Path(get_package_share_directory("sim_node")) / "config" / "bench.yaml"
-        if p.exists():
-            return p
-    except Exception:   # not in an ament prefix (plain venv): use the source tree
-        pass
-    return Path(__file__).resolve().parent.parent / "config" / "bench.yaml"
-
-
-# ---- network: closed by default ------------------------------------------------------------------
-#: Fast DDS transports of the closed bench: loopback UDP and shared memory only (config/)
-LOCALHOST_PROFILE = "fastdds_localhost.xml"
-#: where Fast DDS looks for its XML profiles file (FASTRTPS_: Fast DDS 2.x = Jazzy; FASTDDS_: 3.x)
-PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-#: discovery ranges that keep the bench on the machine
-_CLOSED_RANGES = ("LOCALHOST", "OFF")
-_LOOPBACK_PEERS = ("localhost", "::1")
-
-
-def localhost_profile_file() -> Path:
-    """config/fastdds_localhost.xml: the installed share/sim_node copy if ROS knows the package, else the source."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        p = Path(get_package_share_directory("sim_node")) / "config" / LOCALHOST_PROFILE
-        if p.exists():
-            return p
-    except Exception:   # not in an ament prefix (plain venv): use the source tree
-        pass
-    return Path(__file__).resolve().parent.parent / "config" / LOCALHOST_PROFILE
-
-
-def _static_peers(env) -> list[str]:
-    return [p.strip() for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip()]
-
-
-def bench_is_open(env) -> bool:
-    """Whether ``env`` opens the bench to other machines on purpose (README, "Network").
-
-    Open: a discovery range other than LOCALHOST or OFF (SUBNET, SYSTEM_DEFAULT, and an empty
-    value, which rcl reads as SUBNET), or a peer in ROS_STATIC_PEERS that is not this machine's
-    loopback. An unset range counts as LOCALHOST (the bench's default).
-    """
-    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST") not in _CLOSED_RANGES:
-        return True
-    return any(not (p.lower() in _LOOPBACK_PEERS or p.startswith("127.")) for p in _static_peers(env))
-
-
-def network_env(env, profile=None) -> dict:
-    """A copy of ``env`` with the bench's network settings (amb-bench, the launch file).
-
-    * ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST (an explicit value is kept);
-    * closed (the default, see :func:`bench_is_open`): PROFILE_VARS name ``profile`` (default
-      :func:`localhost_profile_file`), so Fast DDS listens on loopback and shared memory only -
-      LOCALHOST alone limits the bench's own discovery, not who may connect to it;
-    * open: the bench's own profile is removed from PROFILE_VARS (the Makefile or an outer
-      amb-bench may have set it), Fast DDS's default transports apply;
-    * a profiles file of the user's own in either variable is never replaced or removed.
-    """
-    out = dict(env)
-    out.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    profile = str(profile or localhost_profile_file())
-    ours = {_resolved(p) for p in (profile, localhost_profile_file(),
-                                   Path(__file__).resolve().parent.parent / "config" / LOCALHOST_PROFILE)}
-    if any(out.get(v) and _resolved(out[v]) not in ours for v in PROFILE_VARS):
-        return out                                          # the user's own Fast DDS configuration
-    opened = bench_is_open(out)
-    for v in PROFILE_VARS:
-        if not opened:
-            out[v] = profile
-        elif out.get(v):
-            del out[v]
-    return out
-
-
-def network_summary(env) -> str:
-    """One line for amb-bench's start-up message: how the bench meets the network."""
-    rng = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    peers = ";".join(_static_peers(env))
-    profile = next((env[v] for v in PROFILE_VARS if env.get(v)), None)
-    where = f"discovery {rng or 'SUBNET'}" + (f", static peers {peers}" if peers else "")
-    if bench_is_open(env):
-        return f"network: OPEN to other machines ({where}" + (f"; Fast DDS profile {profile})" if profile else ")")
-    if profile and Path(profile).name == LOCALHOST_PROFILE:
-        return f"network: closed ({where}; loopback and shared memory only, {profile})"
-    return f"network: {where}; transports from {profile or 'Fast DDS defaults'} (not the bench's loopback profile)"
-
-
-def _resolved(path) -> str:
-    try:
-        return str(Path(path).resolve())
-    except (OSError, RuntimeError):
-        return str(path)
-
-
 def _module_available(module: str) -> bool:
-    import importlib.util
     try:
         return importlib.util.find_spec(module) is not None
     except (ImportError, ValueError):
@@ -151,7 +60,6 @@ def _die_with_parent(parent_pid: int) -> None:
     long as the nodes should (the main thread, as amb-bench does).
     """
     try:
-        import ctypes
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGTERM, 0, 0, 0)          # PR_SET_PDEATHSIG = 1
     except (OSError, AttributeError):
@@ -245,8 +153,6 @@ class Bench:
         if mine:
             # a second file, not -p: '-p' lands under '/**', which the file's '/**/<node>' section
             # would override; a later file with the same section wins
-            import tempfile
-            import yaml
             if self._tmp is None:
                 self._tmp = tempfile.TemporaryDirectory(prefix="amb-bench-")
             path = Path(self._tmp.name) / f"{name}.yaml"
@@ -334,7 +240,6 @@ class Bench:
 def _yaml_value(v):
     """A --set value as the parameters file would hold it ('0.02' -> 0.02, 'true' -> True)."""
     if isinstance(v, str):
-        import yaml
         try:
             return yaml.safe_load(v) if v.strip() else v
         except yaml.YAMLError:
@@ -351,148 +256,6 @@ def _parse_sets(items) -> dict:
                              f"e.g. sim_node.seed=3")
         out[key] = value
     return out
-
-
-# ---- service calls (the ros2 service call equivalent) -------------------------------------------
-class Client:
-    """A small rclpy node for the CLI: Trigger calls, topic watching."""
-
-    def __init__(self, name="amb_bench_cli", namespace="amb"):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
-        if not rclpy.ok():
-            rclpy.init(args=None)
-        self.rclpy = rclpy
-        self.node = Node(name, namespace=namespace)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-
-    def trigger(self, service: str, timeout: float = 120.0, wait_service: float = 60.0):
-        """(success, message) of a std_srvs/Trigger call; raises TimeoutError."""
-        from std_srvs.srv import Trigger
-        cli = self.node.create_client(Trigger, service)
-        try:
-            deadline = time.monotonic() + wait_service
-            while not cli.service_is_ready():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {self._full(service)} not available within {wait_service:g} s")
-                self.executor.spin_once(timeout_sec=0.1)
-            future = cli.call_async(Trigger.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {self._full(service)} did not answer within {timeout:g} s")
-                self.executor.spin_once(timeout_sec=0.1)
-            res = future.result()
-            return bool(res.success), res.message
-        finally:
-            self.node.destroy_client(cli)
-
-    def wait_for_service(self, service: str, timeout: float):
-        """Spin until ``service`` (std_srvs/Trigger) has a server; TimeoutError after ``timeout`` s."""
-        from std_srvs.srv import Trigger
-        cli = self.node.create_client(Trigger, service)
-        try:
-            deadline = time.monotonic() + timeout
-            while not cli.service_is_ready():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {self._full(service)} not available within {timeout:g} s")
-                self.executor.spin_once(timeout_sec=0.1)
-        finally:
-            self.node.destroy_client(cli)
-
-    def spin_for(self, seconds: float):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=min(0.1, max(deadline - time.monotonic(), 0.0)))
-
-    def _full(self, service):
-        ns = self.node.get_namespace().rstrip("/")
-        return service if service.startswith("/") else f"{ns}/{service}"
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        if self.rclpy.ok():
-            self.rclpy.shutdown()
-
-
-# ---- the recorder's pre-trigger window ----------------------------------------------------------
-RECORDER_STATE_TOPIC = "/daq/recording"
-#: wall seconds (from the command's start) a fail call gives discovery to show a recorder before it
-#: cuts without one: 2 s was too short for a daq_node on a loaded 2-core machine
-RECORDER_DISCOVERY_S = 6.0
-
-
-class RecorderWatch:
-    """daq_node's recorder state (``/daq/recording``, JSON, transient local) on a :class:`Client`.
-
-    ``armed`` in that state: a trigger now gets the whole pre-trigger window (the ring holds
-    truth and loop rows without a gap over ``pre_trigger_s``; daq_node/README.md).
-    """
-
-    def __init__(self, client):
-        # rclpy message and QoS types: imported where the ROS client starts (see Client)
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import String
-        self.client = client
-        self.last = None
-        client.node.create_subscription(String, RECORDER_STATE_TOPIC, self._on_state, QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-
-    def _on_state(self, msg):
-        try:
-            self.last = json.loads(msg.data)
-        except ValueError:
-            pass
-
-    def present(self) -> bool:
-        return self.client.node.count_publishers(RECORDER_STATE_TOPIC) > 0
-
-    def ready(self) -> bool:
-        st = self.last or {}
-        return bool(st.get("armed") or st.get("recording"))
-
-    def describe(self) -> str:
-        st = self.last or {}
-        a, b = st.get("buffer_from_s"), st.get("buffer_to_s")
-        held = f"{b - a:.4f} s" if a is not None and b is not None else "nothing"
-        return f"the recorder's ring holds {held} of its {st.get('pre_trigger_s', float('nan')):g} s pre-trigger window"
-
-    def wait_armed(self, timeout: float, check=None, log=None) -> dict:
-        """Spin until the recorder is armed (or recording); TimeoutError after ``timeout`` wall s."""
-        deadline = time.monotonic() + timeout
-        last_print = time.monotonic()
-        while not self.ready():
-            if check is not None:
-                check()
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"daq_node did not hold its pre-trigger window within {timeout:g} s: "
-                                   f"{self.describe() if self.last else 'no recorder state on /daq/recording'}")
-            if log is not None and time.monotonic() - last_print > 10.0:
-                last_print = time.monotonic()
-                log(f"waiting: {self.describe()}")
-            self.client.spin_for(0.1)
-        return self.last
-
-
-def wait_for_recorder(client, timeout: float, log=None, watch=None, since=None) -> str:
-    """Before a cut: if a recorder (daq_node) is on the graph, wait until it is armed. Returns
-    what was done, for the log. Discovery is given RECORDER_DISCOVERY_S from ``since``."""
-    watch = watch or RecorderWatch(client)
-    deadline = (time.monotonic() if since is None else since) + RECORDER_DISCOVERY_S
-    while not (watch.present() and watch.last is not None):
-        if time.monotonic() > deadline:
-            return (f"no recorder on /daq/recording within {RECORDER_DISCOVERY_S:g} s of discovery: "
-                    f"cut without waiting")
-        client.spin_for(0.1)
-    if not watch.ready() and log is not None:
-        log(f"waiting for the recorder: {watch.describe()}")
-    st = watch.wait_armed(timeout, log=log)
-    return "recorder recording" if st.get("recording") else "recorder armed (pre-trigger window held)"
-
 
 def cmd_trigger(service: str, args) -> int:
     t0 = time.monotonic()
@@ -512,71 +275,6 @@ def cmd_trigger(service: str, args) -> int:
         client.close()
     print(f"success: {str(ok).lower()}\nmessage: {message}")
     return 0 if ok else 1
-
-
-# ---- one bench per domain -------------------------------------------------------------------------
-#: the hardware-in-the-loop topics (relative to the namespace): one plant and one controller each
-LOOP_TOPICS = ("sensor_voltage", "control_current")
-#: wall seconds a new participant listens for an existing bench before amb-bench starts one.
-#: Discovery of a running bench on this machine (shared memory, loopback) took 0.2-0.6 s here;
-#: the margin is for a loaded machine. A bench found earlier ends the wait at once.
-GRAPH_WAIT_S = 3.0
-
-
-def bench_on_graph(nodes=tuple(NODES), namespace="/amb", wait=GRAPH_WAIT_S) -> list[str]:
-    """What of a bench is already on this process's ROS domain: [] if nothing, else descriptions.
-
-    Looks (for up to ``wait`` wall seconds, from a participant of its own) for nodes called
-    ``nodes`` in ``namespace`` and for publishers on the loop topics. A second plant or
-    controller on the same domain joins the first bench's loop (both controllers see both sample
-    streams), so ``amb-bench up`` refuses to start then.
-    """
-    # rclpy only here (as in Client): the launch file and the network helpers import this module
-    # on machines and in processes that never start a participant
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
-    ns = "/" + namespace.strip("/")
-    ctx = Context()
-    # no rclpy signal handlers: Ctrl-C stays amb-bench's
-    rclpy.init(args=None, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    found: list[str] = []
-    try:
-        node = Node("amb_bench_graph_check", context=ctx, start_parameter_services=False, enable_rosout=False)
-        deadline = time.monotonic() + wait
-        present: set[str] = set()
-        pubs = dict.fromkeys(LOOP_TOPICS, 0)
-        while True:
-            present |= {f"{ns}/{n}" for n, where in node.get_node_names_and_namespaces()
-                        if where == ns and n in nodes}
-            for t in LOOP_TOPICS:
-                pubs[t] = max(pubs[t], node.count_publishers(f"{ns}/{t}"))
-            found = ([f"nodes {', '.join(sorted(present))}"] if present else []) + \
-                [f"{n} publisher{'s' if n > 1 else ''} on {ns}/{t}" for t, n in pubs.items() if n]
-            if found:
-                # the rest of that bench arrives within moments: name all of it
-                deadline = min(deadline, time.monotonic() + 1.0)
-            if time.monotonic() >= deadline:
-                return found
-            time.sleep(0.05)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.shutdown(context=ctx)
-
-
-def refuse_if_bench_running(prog: str, nodes) -> None:
-    """Exit (code 2, one line naming the domain) when a bench is on this domain already."""
-    found = bench_on_graph(nodes)
-    if found:
-        domain = os.environ.get("ROS_DOMAIN_ID") or "0 (ROS_DOMAIN_ID unset)"
-        print(f"{prog}: refused: a bench is already running on ROS_DOMAIN_ID={domain} ({'; '.join(found)}); "
-              f"stop it, or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
-        raise SystemExit(2)
-
 
 # ---- up ------------------------------------------------------------------------------------------
 FOXGLOVE_PORT = 8765
@@ -684,7 +382,6 @@ def run_recorded_drop(catcher, args, log=print) -> str:
                         if kv.key == "sim_time_s":
                             sim_t["t"] = float(kv.value)
 
-        from diagnostic_msgs.msg import DiagnosticArray
         client.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
 
         def check():

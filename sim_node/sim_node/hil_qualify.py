@@ -20,12 +20,24 @@ import time
 from pathlib import Path
 
 import numpy as np
+import rclpy
 import yaml
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
 
 from amb_params import ParameterError, load_parameters
 from amb_plant.excitation import ExcitationError, check_amplitude, parse_request
 from amb_plant.qualify import (GUARD_FRACTION, ChannelResult, QualifyOptions, QualifyResult, analyse_transient,
                                estimate_lines, orbit_zone)
+from amb_ros import lockstep
+
+from .injection import EXCITATION_TOPIC
 
 
 class HilError(RuntimeError):
@@ -36,29 +48,20 @@ class BenchClient:
     """An rclpy node that records truth/loop, truth/excitation and events, and sets sim_node parameters."""
 
     def __init__(self, name="amb_qualify"):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from std_msgs.msg import Float64MultiArray, String
-
-        from amb_ros import lockstep as LS
-        from .injection import EXCITATION_TOPIC
-
-        self.rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx)
-        self.node = Node(name, namespace=LS.NAMESPACE, context=self.ctx)
+        self.node = Node(name, namespace=lockstep.NAMESPACE, context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.loop: list[np.ndarray] = []
         self.excitation: list[np.ndarray] = []
         self.events: list[dict] = []
-        self.node.create_subscription(Float64MultiArray, "truth/loop", lambda m: self._rows(m, self.loop), LS.TRUTH_QOS)
+        self.node.create_subscription(Float64MultiArray, "truth/loop", lambda m: self._rows(m, self.loop),
+                                      lockstep.TRUTH_QOS)
         self.node.create_subscription(Float64MultiArray, EXCITATION_TOPIC, lambda m: self._rows(m, self.excitation),
-                                      LS.TRUTH_QOS)
-        self.node.create_subscription(String, LS.EVENTS_TOPIC, self._event, LS.EVENTS_QOS)
+                                      lockstep.TRUTH_QOS)
+        self.node.create_subscription(String, lockstep.EVENTS_TOPIC, self._event, lockstep.EVENTS_QOS)
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -135,22 +138,17 @@ class BenchClient:
             self.node.destroy_client(cli)
 
     def trigger(self, service, timeout=120.0):
-        from std_srvs.srv import Trigger
         r = self._call(Trigger, service, Trigger.Request(), timeout)
         return r.success, r.message
 
     def set_excitation(self, text: str, timeout=30.0):
         """(successful, reason) of setting sim_node's ``excitation`` parameter."""
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-        from rcl_interfaces.srv import SetParameters
         req = SetParameters.Request(parameters=[Parameter(name="excitation", value=ParameterValue(
             type=ParameterType.PARAMETER_STRING, string_value=text))])
         r = self._call(SetParameters, "sim_node/set_parameters", req, timeout).results[0]
         return r.successful, r.reason
 
     def get_parameter(self, name, timeout=30.0):
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
         r = self._call(GetParameters, "sim_node/get_parameters", GetParameters.Request(names=[name]), timeout)
         return parameter_value_to_python(r.values[0])
 
@@ -159,7 +157,7 @@ class BenchClient:
         self._thread.join(timeout=2.0)
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
-        self.rclpy.shutdown(context=self.ctx)
+        rclpy.shutdown(context=self.ctx)
 
 
 def _radius(v, params):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import yaml
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from amb_plant.excitation import ExcitationError, Injection, check_amplitude, parse_request
 from amb_ros.rosparams import Spec, StartupError, install_set_callback
@@ -36,8 +37,6 @@ class ExcitationPort:
     """Declares ``excitation`` on ``node``, checks requests, runs them sample by sample, publishes them."""
 
     def __init__(self, node, params, sample_time, batch, qos, event, orbit_radius):
-        from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
         self.params = params
         self.ts = sample_time
         self.event = event

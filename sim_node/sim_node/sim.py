@@ -21,15 +21,41 @@ positions per catcher bearing, and events.
 from __future__ import annotations
 
 import array
-import importlib.util
 import json
 import math
 import sys
 import time
+from collections import deque
 
 import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, TransformStamped, WrenchStamped
+from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
+try:
+    from tf2_msgs.msg import TFMessage      # a ROS install has it; the PyPI wheels do not
+except ImportError:
+    TFMessage = None
+
+from amb_plant import Plant
+from amb_plant.elements.amb import CoilAmplifier, MagneticBearing
+from amb_plant.frames import CB_FRAMES, ROTOR_FRAME, static_frames
+from amb_plant.integrate import stepper
+from amb_plant.model import layout
+from amb_plant.sensors import EddyCurrentProbes
+from amb_plant.truth import COLUMN, TRUTH_COLUMNS, truth_rows
+from amb_ros import diagnostics, lockstep
+from amb_ros.rosparams import Spec, StartupError, declare, install_set_callback, load_physics, physics_specs
 from amb_ros.runner import EXIT_OK, run_node
+from controller_node.controller_ros import ControllerServices
+
+from .injection import ExcitationPort
 
 ROTOR_RADIUS_NOTE = "torque.z = -R_r F_t on the rotor (N m)"
 
@@ -48,8 +74,6 @@ LOOP_COLUMNS = ("t", "k", "v_x1", "v_y1", "v_x2", "v_y2", "i_x1", "i_y1", "i_x2"
 
 
 def sim_specs(params):
-    from amb_ros.rosparams import Spec, physics_specs
-
     c = params.controller
     return physics_specs() + [
         Spec("catcher", str, "ddcb", "", "catcher bearing design: double-decker or single-decker",
@@ -126,16 +150,16 @@ class _Stop(Exception):
 class _Batch:
     """Plant states of consecutive samples, with their outputs evaluated later (off the loop)."""
 
-    def __init__(self, size, L):
+    def __init__(self, size):
         self.size = size
         self.t = np.zeros(size)
         self.k = np.zeros(size)
         self.v = np.zeros((size, 4))        # probe volts published for the sample
-        self.y = np.zeros((size, L.N_STATE))
-        self.u = np.zeros((size, L.N_INPUT))
+        self.y = np.zeros((size, layout.N_STATE))
+        self.u = np.zeros((size, layout.N_INPUT))
         self.e = np.zeros((size, 4))        # volts an excitation added to the probe signals (V)
-        self.m = np.zeros((size, L.N_CB), dtype=np.int64)
-        self.aux = np.zeros((size, L.N_AUX))
+        self.m = np.zeros((size, layout.N_CB), dtype=np.int64)
+        self.aux = np.zeros((size, layout.N_AUX))
         self.n = 0
         self.evaluated = 0
 
@@ -154,29 +178,11 @@ class SimNode:
     """The node and its lockstep loop (run in the main thread by :meth:`run`)."""
 
     def __init__(self, node):
-        from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState
-        from geometry_msgs.msg import PointStamped, TransformStamped, WrenchStamped
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.clock import Clock as RosClock, ClockType
-        from rclpy.qos import QoSProfile
-
-        from amb_plant import Plant
-        from amb_plant.frames import CB_FRAMES, ROTOR_FRAME, static_frames
-        from amb_plant.model import layout as L
-        from amb_plant.sensors import EddyCurrentProbes
-        from amb_plant.truth import TRUTH_COLUMNS, COLUMN
-        from amb_plant.integrate import stepper as S
-        from amb_ros import lockstep as LS
-        from amb_ros.rosparams import declare, install_set_callback, load_physics, physics_specs
-
         self.node = node
         self.log = node.get_logger()
         # sim_node *is* the clock: its stamps come from the plant's time, so its own ROS clock does
         # not follow /clock (listening to its own /clock costs the loop ~10 % CPU in the executor)
         if node.has_parameter("use_sim_time") and node.get_parameter("use_sim_time").value:
-            from rclpy.parameter import Parameter
             node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, False)])
         pre = declare(node, physics_specs())
         self.params = load_physics(pre)
@@ -184,11 +190,6 @@ class SimNode:
         self.values = {**pre, **declare(node, specs)}
         install_set_callback(node, specs, self.values.update)
         v = self.values
-        self.L, self.S, self.LS, self.COLUMN = L, S, LS, COLUMN
-        self.Float64MultiArray, self.Clock, self.String = Float64MultiArray, Clock, String
-        self.JointState, self.WrenchStamped, self.PointStamped = JointState, WrenchStamped, PointStamped
-        self.TransformStamped = TransformStamped
-        self.static_frames, self.rotor_frame, self.cb_frames = static_frames, ROTOR_FRAME, CB_FRAMES
 
         self.rate = float(v["sample_rate_hz"])
         self.ts = 1.0 / self.rate
@@ -200,12 +201,11 @@ class SimNode:
         try:
             self.plant = Plant(params, self.catcher, seed=int(v["seed"]))
         except ValueError as exc:
-            from amb_ros.rosparams import StartupError
             raise StartupError(f"plant: {exc}") from None
         self.plant.set_spin_speed(params.rotor.spin_speed)
         # the same start as amb_plant.scenario.prepare_levitated: centred, spinning, random phase
         rng = np.random.default_rng(int(v["seed"]) + 1_000_003)
-        self.plant.y[L.SPIN_ANGLE] = rng.uniform(0.0, 2 * math.pi)
+        self.plant.y[layout.SPIN_ANGLE] = rng.uniform(0.0, 2 * math.pi)
         self.probes = EddyCurrentProbes.from_params(params, self.ts, np.random.default_rng(int(v["seed"])))
         self.rotor_radius = params.rotor.journal_radius
 
@@ -218,33 +218,31 @@ class SimNode:
 
         # ---- publishers ----------------------------------------------------------------------
         self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
-        self.truth_pub = node.create_publisher(Float64MultiArray, LS.TRUTH_SIGNALS_TOPIC, LS.TRUTH_QOS)
-        self.loop_pub = node.create_publisher(Float64MultiArray, LOOP_TOPIC, LS.TRUTH_QOS)
-        self.joint_pub = node.create_publisher(JointState, LS.JOINT_STATES_TOPIC, LS.TRUTH_QOS)
-        self.contact_pubs = [node.create_publisher(WrenchStamped, t, LS.TRUTH_QOS) for t in LS.CONTACT_TOPICS]
-        self.journal_pubs = [node.create_publisher(PointStamped, t, LS.TRUTH_QOS) for t in LS.JOURNAL_TOPICS]
-        self.event_pub = node.create_publisher(String, LS.EVENTS_TOPIC, LS.EVENTS_QOS)
-        self.state_pub = node.create_publisher(String, LS.PLANT_STATE_TOPIC, LS.PLANT_STATE_QOS)
+        self.truth_pub = node.create_publisher(Float64MultiArray, lockstep.TRUTH_SIGNALS_TOPIC, lockstep.TRUTH_QOS)
+        self.loop_pub = node.create_publisher(Float64MultiArray, LOOP_TOPIC, lockstep.TRUTH_QOS)
+        self.joint_pub = node.create_publisher(JointState, lockstep.JOINT_STATES_TOPIC, lockstep.TRUTH_QOS)
+        self.contact_pubs = [node.create_publisher(WrenchStamped, t, lockstep.TRUTH_QOS)
+                             for t in lockstep.CONTACT_TOPICS]
+        self.journal_pubs = [node.create_publisher(PointStamped, t, lockstep.TRUTH_QOS)
+                             for t in lockstep.JOURNAL_TOPICS]
+        self.event_pub = node.create_publisher(String, lockstep.EVENTS_TOPIC, lockstep.EVENTS_QOS)
+        self.state_pub = node.create_publisher(String, lockstep.PLANT_STATE_TOPIC, lockstep.PLANT_STATE_QOS)
         self.plant_state = PlantState()
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self._publish_static_frames()
         self.sensor_pub = self.inbox = None
         self.controller = None
         # excitation (parameter ``excitation``, topic truth/excitation) and the coil amplifier model
-        from collections import deque
-        from amb_plant.elements.amb import CoilAmplifier, MagneticBearing
-        from .injection import ExcitationPort
         self._recent_radius = deque(maxlen=20)      # probe-plane orbit radius of the last truth batches
-        self.excitation = ExcitationPort(node, params, self.ts, every(v["truth_period_s"]), LS.TRUTH_QOS, self.event,
-                                         lambda: max(self._recent_radius, default=0.0))
+        self.excitation = ExcitationPort(node, params, self.ts, every(v["truth_period_s"]), lockstep.TRUTH_QOS,
+                                         self.event, lambda: max(self._recent_radius, default=0.0))
         self.amplifier = CoilAmplifier(MagneticBearing.from_params(params), self.ts)
         if self.embedded:
-            from controller_node.controller_ros import ControllerServices
             self.controller = ControllerServices(node, params, sample_rate=self.rate)
         else:
-            self.sensor_pub = node.create_publisher(Float64MultiArray, LS.SENSOR_TOPIC, LS.LOOP_QOS)
+            self.sensor_pub = node.create_publisher(Float64MultiArray, lockstep.SENSOR_TOPIC, lockstep.LOOP_QOS)
             self._sensor_msg = Float64MultiArray()
-            self.inbox = LS.Inbox(node, Float64MultiArray, LS.COMMAND_TOPIC, LS.LOOP_QOS)
+            self.inbox = lockstep.Inbox(node, Float64MultiArray, lockstep.COMMAND_TOPIC, lockstep.LOOP_QOS)
 
         # topics this plant must be the only writer of (or share with exactly one controller):
         # a second writer is a second bench on the domain (README, "one bench per domain")
@@ -253,7 +251,6 @@ class SimNode:
             self._single_writer_topics += [self.sensor_pub.topic_name, self.inbox.sub.topic_name]
 
         # ---- truth batch layout (fixed) --------------------------------------------------------
-        self.columns = TRUTH_COLUMNS
         self.truth_msg = Float64MultiArray()
         self.truth_msg.layout.dim = [
             MultiArrayDimension(label="samples", size=self.batch, stride=self.batch * len(TRUTH_COLUMNS)),
@@ -264,9 +261,9 @@ class SimNode:
             MultiArrayDimension(label="samples", size=self.batch, stride=self.batch * len(LOOP_COLUMNS)),
             MultiArrayDimension(label=",".join(LOOP_COLUMNS), size=len(LOOP_COLUMNS), stride=len(LOOP_COLUMNS)),
         ]
-        self.current_batch = _Batch(self.batch, L)
+        self.current_batch = _Batch(self.batch)
         self.pending_batches: list[_Batch] = []
-        self._dydt = np.zeros(L.N_STATE)
+        self._dydt = np.zeros(layout.N_STATE)
         self._clock_due = None
         self._state_due = None
 
@@ -275,10 +272,10 @@ class SimNode:
         self.k = 0
         self.current = [math.nan] * 4          # nothing held yet
         self.zeta = [1.0] * 4
-        self._fast_input = hasattr(self.plant, "_fsal") and getattr(self.plant.u, "shape", None) == (L.N_INPUT,)
+        self._fast_input = hasattr(self.plant, "_fsal") and getattr(self.plant.u, "shape", None) == (layout.N_INPUT,)
         pr = self.probes
-        self._ideal_probes = pr.alpha == 1.0 and pr.noise_rms == 0.0 and L.X == 0 and L.Y == 1 \
-            and L.TILT_X == 2 and L.TILT_Y == 3
+        self._ideal_probes = pr.alpha == 1.0 and pr.noise_rms == 0.0 and layout.X == 0 and layout.Y == 1 \
+            and layout.TILT_X == 2 and layout.TILT_Y == 3
         ls = params.rotor.sensor_offset
         self._planes = (-ls, ls)
         self._probe_offset, self._probe_gain = pr.offset, pr.sensitivity
@@ -297,43 +294,40 @@ class SimNode:
 
     # ---- helpers -------------------------------------------------------------------------------
     def _stamp(self, t):
-        from builtin_interfaces.msg import Time
         ns = int(round(t * 1e9))
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     def event(self, kind: str, t: float, cb=None, detail: str = "") -> None:
         e = {"t": t, "kind": kind, "cb": cb, "detail": detail}
-        msg = self.String()
+        msg = String()
         msg.data = json.dumps(e)
         self.event_pub.publish(msg)
-        if kind in self.LS.PLANT_STATE_KINDS:
-            state = self.String()
+        if kind in lockstep.PLANT_STATE_KINDS:
+            state = String()
             state.data = json.dumps(self.plant_state.change(e, self.powered))
             self.state_pub.publish(state)
 
     def _publish_static_frames(self):
         """The frames the headers name (amb_plant.frames), latched: geometry_msgs/TransformStamped
         on ``frames``, and tf2_msgs/TFMessage on /tf_static where tf2_msgs is installed."""
-        LS = self.LS
         frames = []
-        for parent, child, (x, y, z) in self.static_frames(self.params):
-            tf = self.TransformStamped()
+        for parent, child, (x, y, z) in static_frames(self.params):
+            tf = TransformStamped()
             tf.header.stamp = self._stamp(0.0)
             tf.header.frame_id = parent
             tf.child_frame_id = child
             tf.transform.translation.x, tf.transform.translation.y, tf.transform.translation.z = x, y, z
             tf.transform.rotation.w = 1.0
             frames.append(tf)
-        self.frames_pub = self.node.create_publisher(self.TransformStamped, LS.FRAMES_TOPIC,
-                                                     LS.static_frames_qos(len(frames)))
+        self.frames_pub = self.node.create_publisher(TransformStamped, lockstep.FRAMES_TOPIC,
+                                                     lockstep.static_frames_qos(len(frames)))
         for tf in frames:
             self.frames_pub.publish(tf)
         self.tf_static_pub = None
-        if importlib.util.find_spec("tf2_msgs") is not None:
-            # optional: a ROS install has tf2_msgs (the PyPI wheels do not), then the standard
-            # /tf_static too
-            from tf2_msgs.msg import TFMessage
-            self.tf_static_pub = self.node.create_publisher(TFMessage, LS.TF_STATIC_TOPIC, LS.static_frames_qos(1))
+        if TFMessage is not None:
+            # a ROS install has tf2_msgs (the PyPI wheels do not): then the standard /tf_static too
+            self.tf_static_pub = self.node.create_publisher(TFMessage, lockstep.TF_STATIC_TOPIC,
+                                                            lockstep.static_frames_qos(1))
             self.tf_static_pub.publish(TFMessage(transforms=frames))
 
     def _plant_events(self):
@@ -364,7 +358,7 @@ class SimNode:
                 if self.cut_wall is None:
                     self.cut_wall = (k, time.monotonic())
                 self.first_contact = [False, False]
-                off = ",".join(a for a, z in zip(self.LS.AXES, zeta) if z == 0.0)
+                off = ",".join(a for a, z in zip(lockstep.AXES, zeta) if z == 0.0)
                 self.event("power_cut", t, None, f"amplifier power off on {off} from sample {k}")
                 self.log.info(f"power cut at t={t:.6f} s (sample {k})")
             else:
@@ -403,12 +397,12 @@ class SimNode:
         b.add(self.plant, k, volts)
         if b.n == b.size:
             self.pending_batches.append(b)
-            self.current_batch = _Batch(self.batch, self.L)
+            self.current_batch = _Batch(self.batch)
         return b, b.n - 1
 
     def _aux(self, b, i):
         aux = b.aux[i]
-        self.S.evaluate(b.t[i], b.y[i], self.plant.p, b.u[i], b.m[i], self._dydt, aux)
+        stepper.evaluate(b.t[i], b.y[i], self.plant.p, b.u[i], b.m[i], self._dydt, aux)
         return aux
 
     def chores(self, budget=3, big=1):
@@ -440,12 +434,11 @@ class SimNode:
         self.excitation.flush()
         if self.current_batch.n:
             self.pending_batches.append(self.current_batch)
-            self.current_batch = _Batch(self.batch, self.L)
+            self.current_batch = _Batch(self.batch)
         while self.pending_batches:
             self.chores(budget=1 << 30, big=1)
 
     def _publish_batch(self, b):
-        from amb_plant.truth import truth_rows
         n = b.n
         rows = truth_rows(self.params, b.t[:n], b.y[:n], b.aux[:n], b.m[:n])
         if not self._ideal_probes:
@@ -453,12 +446,12 @@ class SimNode:
             # the DAQ samples too - one probe signal on the rig - instead of truth_rows' ideal ones;
             # the probe's own output: before the excitation's injection point
             for j, axis in enumerate(("x1", "y1", "x2", "y2")):
-                rows[:, self.COLUMN[f"probe_{axis}_voltage"]] = b.v[:n, j] - b.e[:n, j]
+                rows[:, COLUMN[f"probe_{axis}_voltage"]] = b.v[:n, j] - b.e[:n, j]
         d = (b.v[:n] - b.e[:n]) / self._probe_gain - self._probe_offset
         self._recent_radius.append(float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3])))))
         msg = self.truth_msg
         msg.layout.dim[0].size = n
-        msg.layout.dim[0].stride = n * len(self.columns)
+        msg.layout.dim[0].stride = n * len(TRUTH_COLUMNS)
         msg.data = rows.ravel().tolist()
         self.truth_pub.publish(msg)
         self._publish_loop(b)
@@ -471,9 +464,8 @@ class SimNode:
         rows[:, 0] = k * self.ts
         rows[:, 1] = k
         rows[:, 2:6] = b.v[:n]
-        L = self.L
-        rows[:, 6:10] = b.u[:n, L.U_CURRENT:L.U_CURRENT + 4]
-        rows[:, 10:14] = b.u[:n, L.U_ZETA:L.U_ZETA + 4]
+        rows[:, 6:10] = b.u[:n, layout.U_CURRENT:layout.U_CURRENT + 4]
+        rows[:, 10:14] = b.u[:n, layout.U_ZETA:layout.U_ZETA + 4]
         msg = self.loop_msg
         msg.layout.dim[0].size = n
         msg.layout.dim[0].stride = n * len(LOOP_COLUMNS)
@@ -481,61 +473,58 @@ class SimNode:
         self.loop_pub.publish(msg)
 
     def publish_state(self, b, i):
-        from amb_plant.truth import truth_rows
         aux = self._aux(b, i) if i >= b.evaluated else b.aux[i]
         row = truth_rows(self.params, b.t[i:i + 1], b.y[i:i + 1], aux[None, :], b.m[i:i + 1])[0]
-        C = self.COLUMN
-        stamp = self._stamp(row[C["t"]])
-        js = self.JointState()
+        stamp = self._stamp(row[COLUMN["t"]])
+        js = JointState()
         js.header.stamp = stamp
-        js.header.frame_id = self.rotor_frame
-        js.name = list(self.LS.JOINT_NAMES)
-        js.position = [row[C["rotor_angle"]]] + [row[C[f"{cb}_{r}_race_angle"]] for cb in ("left", "right")
+        js.header.frame_id = ROTOR_FRAME
+        js.name = list(lockstep.JOINT_NAMES)
+        js.position = [row[COLUMN["rotor_angle"]]] + [row[COLUMN[f"{cb}_{r}_race_angle"]] for cb in ("left", "right")
                                                  for r in ("inner", "intermediate")]
-        js.velocity = [row[C["rotor_speed"]]] + [row[C[f"{cb}_{r}_race_speed"]] for cb in ("left", "right")
+        js.velocity = [row[COLUMN["rotor_speed"]]] + [row[COLUMN[f"{cb}_{r}_race_speed"]] for cb in ("left", "right")
                                                  for r in ("inner", "intermediate")]
         self.joint_pub.publish(js)
         for j, cb in enumerate(("left", "right")):
-            w = self.WrenchStamped()
+            w = WrenchStamped()
             w.header.stamp = stamp
-            w.header.frame_id = self.cb_frames[j]
-            w.wrench.force.x = row[C[f"{cb}_contact_force_x"]]
-            w.wrench.force.y = row[C[f"{cb}_contact_force_y"]]
-            w.wrench.torque.z = -self.rotor_radius * row[C[f"{cb}_friction_force"]]
+            w.header.frame_id = CB_FRAMES[j]
+            w.wrench.force.x = row[COLUMN[f"{cb}_contact_force_x"]]
+            w.wrench.force.y = row[COLUMN[f"{cb}_contact_force_y"]]
+            w.wrench.torque.z = -self.rotor_radius * row[COLUMN[f"{cb}_friction_force"]]
             self.contact_pubs[j].publish(w)
-            pt = self.PointStamped()
+            pt = PointStamped()
             pt.header.stamp = stamp
-            pt.header.frame_id = self.cb_frames[j]
-            pt.point.x = row[C[f"{cb}_journal_x"]]
-            pt.point.y = row[C[f"{cb}_journal_y"]]
+            pt.header.frame_id = CB_FRAMES[j]
+            pt.point.x = row[COLUMN[f"{cb}_journal_x"]]
+            pt.point.y = row[COLUMN[f"{cb}_journal_y"]]
             self.journal_pubs[j].publish(pt)
 
     def publish_clock(self, t):
-        msg = self.Clock()
+        msg = Clock()
         msg.clock = self._stamp(t)
         self.clock_pub.publish(msg)
 
     def publish_diagnostics(self):
-        from amb_ros import diagnostics as D
         st = self.stats
         now = time.monotonic()
         t0, n0 = self._rate_mark
         if now > t0:
             st["rate"] = (st["samples"] - n0) / (now - t0)
         self._rate_mark = (now, st["samples"])
-        counts, clash = D.publisher_clash(self.node, self._single_writer_topics)
+        counts, clash = diagnostics.publisher_clash(self.node, self._single_writer_topics)
         if st["integrator_failures"]:
-            level, message = D.ERROR, "integrator failure: the plant stopped"
+            level, message = diagnostics.ERROR, "integrator failure: the plant stopped"
         elif clash:
-            level, message = D.ERROR, clash
+            level, message = diagnostics.ERROR, clash
         elif st["degraded"]:
-            level, message = D.ERROR, "controller timed out: amplifier power lost, running paced"
+            level, message = diagnostics.ERROR, "controller timed out: amplifier power lost, running paced"
         elif st["waiting_since"] is not None:
-            level, message = D.WARN, f"waiting for the controller since {now - st['waiting_since']:.1f} s"
+            level, message = diagnostics.WARN, f"waiting for the controller since {now - st['waiting_since']:.1f} s"
         elif st["refused"]:
-            level, message = D.WARN, f"{st['refused']} commands refused: {st['last_refusal']}"
+            level, message = diagnostics.WARN, f"{st['refused']} commands refused: {st['last_refusal']}"
         else:
-            level, message = D.OK, f"{self.mode} running"
+            level, message = diagnostics.OK, f"{self.mode} running"
         t = self.k * self.ts
         values = dict(mode=self.mode, placement="embedded" if self.embedded else "external", catcher=self.catcher,
                       sample=self.k, sim_time_s=t, sample_rate_hz=self.rate, samples_per_wall_s=st["rate"],
@@ -543,13 +532,12 @@ class SimNode:
                       last_refusal=st["last_refusal"], stale_commands=st["stale"],
                       integrator_failures=st["integrator_failures"], power="on" if self.powered else "off",
                       **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
-        msg = D.array(self._stamp(t), [D.status("amb/sim_node: lockstep", level, message, values)])
+        msg = diagnostics.array(self._stamp(t), [diagnostics.status("amb/sim_node: lockstep", level, message, values)])
         self.diag_pub.publish(msg)
 
     # ---- the loop ------------------------------------------------------------------------------
     def _receive(self, k, timeout):
         """The command for sample k: (current, zeta), 'refused' (hold) or None on timeout."""
-        LS = self.LS
         deadline = time.monotonic() + timeout
         limit = self.values["command_current_limit_A"]
         while True:
@@ -561,9 +549,9 @@ class SimNode:
                 return None
             data = msg.data
             try:
-                kk, _t, cur, zeta = LS.check_command(data, limit)
-            except LS.BadMessage as exc:
-                kk = LS.sample_index_of(data)
+                kk, _t, cur, zeta = lockstep.check_command(data, limit)
+            except lockstep.BadMessage as exc:
+                kk = lockstep.sample_index_of(data)
                 self.stats["refused"] += 1
                 self.stats["last_refusal"] = str(exc)
                 if self.stats["refused"] <= 5 or self.stats["refused"] % 1000 == 0:
@@ -618,7 +606,6 @@ class SimNode:
 
     def warm_up(self):
         """Compile the model (numba, cached on disk) before the loop starts."""
-        from amb_plant import Plant
         p = Plant(self.params, self.catcher, seed=0)
         p.set_spin_speed(self.params.rotor.spin_speed)
         p.advance(self.ts)
@@ -656,7 +643,6 @@ class SimNode:
 
     def _loop(self) -> int:
         plant, ts = self.plant, self.ts
-        LS = self.LS
         first = None
         self._wait_for_recorders()
         if not self.embedded and self.mode == "lockstep":
@@ -784,7 +770,6 @@ class SimNode:
 
     def _drain(self, k, degraded_at):
         """Latest valid command queued (free run / degraded); None if none arrived."""
-        LS = self.LS
         latest = None
         limit = self.values["command_current_limit_A"]
         while True:
@@ -792,8 +777,8 @@ class SimNode:
             if msg is None:
                 return latest
             try:
-                kk, _t, cur, zeta = LS.check_command(msg.data, limit)
-            except LS.BadMessage as exc:
+                kk, _t, cur, zeta = lockstep.check_command(msg.data, limit)
+            except lockstep.BadMessage as exc:
                 self.stats["refused"] += 1
                 self.stats["last_refusal"] = str(exc)
                 continue

@@ -5,7 +5,7 @@ TEST-NET-1, 192.0.2.0/24, which exist only inside these namespaces and are never
   both): controller_node in one namespace, sim_node and daq_node in the other; the loop levitates
   across the veth, /amb/fail from the controller's side drops the rotor, the DAQ records it;
 * the default, closed bench (localhost-only discovery, Fast DDS on loopback and shared memory
-  only: sim_node/config/fastdds_localhost.xml via sim_node.bringup.network_env): a "laptop" in the
+  only: sim_node/config/fastdds_localhost.xml via sim_node.network.network_env): a "laptop" in the
   other namespace on the same domain - listening on the subnet, on localhost, or naming the
   bench's address in ROS_STATIC_PEERS - does not see the bench and cannot trip it; neither does a
   node on the bench's own machine with another ROS_DOMAIN_ID. Every socket the bench's nodes listen
@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from _faults import STARTUP_S, Bench, Domain, deserialize, read_bag_raw, run_cli
-from sim_node.bringup import PROFILE_VARS, bench_is_open, localhost_profile_file, network_env
+from sim_node.network import PROFILE_VARS, bench_is_open, localhost_profile_file, network_env
 
 A_ADDR, B_ADDR = "192.0.2.1", "192.0.2.2"
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_node.bringup import LOCALHOST_PROFILE, PROFILE_VARS
+from sim_node.network import LOCALHOST_PROFILE, PROFILE_VARS
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "sim_node" / "launch" / "bench.launch.py"
@@ -100,7 +100,7 @@ def test_launch_file_closes_the_bench_by_default(launch_api, monkeypatch):
 
 
 def test_launch_file_keeps_an_explicit_setting_and_opens_with_subnet(launch_api, monkeypatch):
-    from sim_node.bringup import localhost_profile_file
+    from sim_node.network import localhost_profile_file
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     for var in PROFILE_VARS:                                           # as the Makefile exports them
         monkeypatch.setenv(var, str(localhost_profile_file()))

@@ -10,7 +10,7 @@ import time
 import pytest
 import yaml
 
-from sim_node.bringup import default_params_file
+from sim_node.network import default_params_file
 from _graph import STARTUP_S
 
 

@@ -27,6 +27,7 @@ from ..integrate.rosenbrock import integrate_rosw, race_block_indices
 from ..integrate.tableaus import (EXPLICIT, METHOD_DOPRI5, METHOD_HYBRID, METHOD_ROS34PW2, explicit_pair, method_id,
                                   rosenbrock_w)
 from . import layout as L
+from .rhs import event_values
 
 CATCHERS = ("ddcb", "sdcb")
 
@@ -435,7 +436,6 @@ class Plant:
         down together in a symmetric drop): their functions are already < 0, so the stepper,
         which looks for functions turning from >= 0 to < 0, would never report them. A function
         exactly at 0 is left armed: the stepper reports it if it turns negative."""
-        from .rhs import event_values
         g = np.empty(L.N_EVENT)
         done = {handled}
         for _ in range(2 * L.N_EVENT):
