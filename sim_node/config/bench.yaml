@@ -29,7 +29,7 @@
     # command_current_limit_A: refuse commands above it; unset = paper.yaml
     # amb.command_current_limit_per_bias x amb.bias_current_A (= I0 = 1 A, where eq. 2's linear law ends)
     startup_subscribers: 0        # lockstep: wait for this many sensor_voltage readers before sample 0
-    startup_recorders: 0          # every mode: wait for this many truth/loop readers (recorders) before sample 0; amb-bench sets 1 with daq_node
+    startup_recorders: 0          # every mode: wait for this many truth/loop readers (recorders) before sample 0; amb-bench and the launch file (daq:=true) set 1 with daq_node
 
 /**/controller_node:
   ros__parameters:

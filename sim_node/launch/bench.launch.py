@@ -24,7 +24,7 @@ from launch.actions import (DeclareLaunchArgument, EmitEvent, RegisterEventHandl
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from sim_node.network import network_env
 
@@ -41,8 +41,11 @@ def generate_launch_description():
     default_params = os.path.join(share, "config", "bench.yaml")
     params_file = LaunchConfiguration("params_file")
     catcher = LaunchConfiguration("catcher")
+    # as amb-bench up: with daq_node, sample 0 waits for one reader of truth/loop, so the recorder's
+    # pre-trigger ring starts at the plant's start
+    recorders = PythonExpression(["1 if '", LaunchConfiguration("daq"), "'.strip().lower() in ('true', '1') else 0"])
     sim = Node(package="sim_node", executable="sim_node", name="sim_node", namespace="amb", output="screen",
-               parameters=[params_file, {"catcher": catcher}])
+               parameters=[params_file, {"catcher": catcher, "startup_recorders": recorders}])
     controller = Node(package="controller_node", executable="controller_node", name="controller_node",
                       namespace="amb", output="screen", parameters=[params_file])
     daq = Node(package="daq_node", executable="daq_node", name="daq_node", namespace="amb", output="screen",

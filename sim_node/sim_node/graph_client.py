@@ -31,17 +31,9 @@ class Client:
         """(success, message) of a std_srvs/Trigger call; raises TimeoutError."""
         cli = self.node.create_client(Trigger, service)
         try:
-            deadline = time.monotonic() + wait_service
-            while not cli.service_is_ready():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {self._full(service)} not available within {wait_service:g} s")
-                self.executor.spin_once(timeout_sec=0.1)
+            self._until(cli.service_is_ready, wait_service, f"service {self._full(service)} not available")
             future = cli.call_async(Trigger.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {self._full(service)} did not answer within {timeout:g} s")
-                self.executor.spin_once(timeout_sec=0.1)
+            self._until(future.done, timeout, f"service {self._full(service)} did not answer")
             res = future.result()
             return bool(res.success), res.message
         finally:
@@ -51,13 +43,17 @@ class Client:
         """Spin until ``service`` (std_srvs/Trigger) has a server; TimeoutError after ``timeout`` s."""
         cli = self.node.create_client(Trigger, service)
         try:
-            deadline = time.monotonic() + timeout
-            while not cli.service_is_ready():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"service {self._full(service)} not available within {timeout:g} s")
-                self.executor.spin_once(timeout_sec=0.1)
+            self._until(cli.service_is_ready, timeout, f"service {self._full(service)} not available")
         finally:
             self.node.destroy_client(cli)
+
+    def _until(self, condition, timeout: float, what: str):
+        """Spin until ``condition()``; TimeoutError '<what> within <timeout> s' after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{what} within {timeout:g} s")
+            self.executor.spin_once(timeout_sec=0.1)
 
     def spin_for(self, seconds: float):
         deadline = time.monotonic() + seconds

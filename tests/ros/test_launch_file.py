@@ -41,6 +41,7 @@ def launch_api(monkeypatch, tmp_path):
     mods["launch.event_handlers"].OnProcessExit = type("OnProcessExit", (_Recorded,), {})
     mods["launch.events"].Shutdown = type("Shutdown", (_Recorded,), {})
     mods["launch.substitutions"].LaunchConfiguration = type("LaunchConfiguration", (_Recorded,), {})
+    mods["launch.substitutions"].PythonExpression = type("PythonExpression", (_Recorded,), {})
     mods["launch_ros.actions"].Node = type("Node", (_Recorded,), {})
     mods["ament_index_python.packages"].get_package_share_directory = lambda pkg: str(share)
     return share
@@ -75,6 +76,32 @@ def test_launch_file_starts_the_bench_nodes_with_the_bench_parameters(launch_api
     # the installed file is the one amb-bench uses (setup.py installs config/*.yaml into share)
     assert default_params_file().name == "bench.yaml"
     assert (ROOT / "sim_node" / "config" / "bench.yaml").read_text() == default_params_file().read_text()
+
+
+def _substitute(value, arguments: dict):
+    """A launch substitution as launch would evaluate it: LaunchConfiguration -> the argument's text,
+    PythonExpression -> eval of its pieces joined (launch evaluates it with the math module)."""
+    kind = type(value).__name__
+    if kind == "LaunchConfiguration":
+        return arguments[value.args[0]]
+    if kind == "PythonExpression":
+        import math
+        return eval("".join(_substitute(v, arguments) for v in value.args[0]), {"math": math})
+    return value
+
+
+@pytest.mark.parametrize("daq,expected", [("true", 1), ("True", 1), ("false", 0), ("False", 0)])
+def test_launch_file_holds_sample_0_for_the_recorder_with_daq_node_as_amb_bench_does(launch_api, daq, expected):
+    """amb-bench up sets sim_node.startup_recorders = 1 when it starts daq_node (Bench); the launch
+    file must do the same for daq:=true, or a ros2-launched bench's first bag misses its start."""
+    from sim_node.bringup import Bench
+    nodes = {n.kwargs["name"]: n for n in _evaluate().args[0] if type(n).__name__ == "Node"}
+    overrides = nodes["sim_node"].kwargs["parameters"][1]
+    assert _substitute(overrides["startup_recorders"], {"daq": daq}) == expected
+    with_daq = Bench(nodes=("sim_node", "controller_node", "daq_node"))
+    without = Bench(nodes=("sim_node", "controller_node"))
+    assert with_daq.sets.get("sim_node.startup_recorders") == 1
+    assert without.sets.get("sim_node.startup_recorders", 0) == 0
 
 
 NETWORK_VARS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS") + PROFILE_VARS
