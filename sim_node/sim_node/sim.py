@@ -574,17 +574,7 @@ class SimNode:
         t0 = time.monotonic()
         timeout = self.values["startup_timeout_s"]
         volts = self._sense()
-        want = int(self.values["startup_subscribers"])
-        if want:
-            self.log.info(f"waiting for {want} readers of sensor_voltage")
-            while self.sensor_pub.get_subscription_count() < want:
-                if self.stop_requested:
-                    raise _Stop()
-                if time.monotonic() - t0 > timeout:
-                    raise TimeoutError(f"sensor_voltage has {self.sensor_pub.get_subscription_count()} readers "
-                                       f"after startup_timeout_s = {timeout:g} s: startup_subscribers = {want}")
-                time.sleep(0.05)
-            time.sleep(0.3)        # let the readers' side of the match complete too
+        self._wait_for_readers(self.sensor_pub, "sensor_voltage", "startup_subscribers")
         self.log.info("waiting for a controller on control_current (sample 0 repeated)")
         self.publish_clock(0.0)
         while time.monotonic() - t0 < timeout:
@@ -624,27 +614,28 @@ class SimNode:
             self.publish_diagnostics()
             return EXIT_OK
 
-    def _wait_for_recorders(self):
-        """Before sample 0: wait until truth/loop has ``startup_recorders`` readers."""
-        want = int(self.values["startup_recorders"])
+    def _wait_for_readers(self, pub, topic: str, parameter: str):
+        """Before sample 0: wait (startup_timeout_s) until ``pub`` has as many readers as the
+        parameter asks (0: do not wait)."""
+        want = int(self.values[parameter])
         if not want:
             return
         t0 = time.monotonic()
         timeout = self.values["startup_timeout_s"]
-        self.log.info(f"waiting for {want} readers of truth/loop (recorders)")
-        while self.loop_pub.get_subscription_count() < want:
+        self.log.info(f"waiting for {want} readers of {topic} ({parameter})")
+        while pub.get_subscription_count() < want:
             if self.stop_requested:
                 raise _Stop()
             if time.monotonic() - t0 > timeout:
-                raise TimeoutError(f"truth/loop has {self.loop_pub.get_subscription_count()} readers after "
-                                   f"startup_timeout_s = {timeout:g} s: startup_recorders = {want}")
+                raise TimeoutError(f"{topic} has {pub.get_subscription_count()} readers after "
+                                   f"startup_timeout_s = {timeout:g} s: {parameter} = {want}")
             time.sleep(0.05)
         time.sleep(0.3)        # let the readers' side of the match complete too
 
     def _loop(self) -> int:
         plant, ts = self.plant, self.ts
         first = None
-        self._wait_for_recorders()
+        self._wait_for_readers(self.loop_pub, "truth/loop", "startup_recorders")
         if not self.embedded and self.mode == "lockstep":
             first = self._handshake()
         wall0 = time.monotonic()
