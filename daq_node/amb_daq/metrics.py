@@ -20,8 +20,10 @@ Definitions (the paper's, made precise here):
   R_b w_bi stays within 10 % of the journal's R_r w for 20 ms, both speeds averaged over the
   stripe sensors' 5 ms window - the truth's speeds are averaged here, the sensors' already are
   (``amb_plant.metrics.SPINUP_BAND``, ``SPINUP_HOLD_S``, ``SPEED_WINDOW_S`` say why);
-- intermediate-race spin-up time t_bo: first time w_bo reaches 95 % of its mean over the last
-  0.1 s of the analysis; speed ratio: mean w_bo / mean w_bi over that last 0.1 s;
+- intermediate-race spin-up time t_bo and speed ratio: from the first-order approach
+  q_inf (1 - exp(-(t - t0) / tau)) fitted to w_bo / w_bi from 50 ms after the cut to the end of
+  the analysis: t_bo = t0 + tau ln 20 (95 % of q_inf), ratio = q_inf; the same on any record
+  that shows at least half of the approach (``amb_plant.metrics.intermediate_race_approach``);
 - rub and bearing heat at 0.2 s: E(t_cut + 0.2 s) - E(t_cut) of E_r = 1/2 int H_r and
   E_b = int H_b (eq. 23): the heat of this drop (the states run on through earlier drops);
 - max temperature rise: max T - T(t_cut) of the inner race over the analysis.
@@ -125,21 +127,25 @@ def inner_race_spin_up_time(t, rotor_speed, inner_speed, t_cut, journal_radius, 
                                                      bore_radius, band, hold, window))
 
 
-def intermediate_race_spin_up_time(t, intermediate_speed, t_cut, last=0.1, fraction=0.95, inner_speed=None):
-    """First time after the cut (s) the intermediate race reaches ``fraction`` of its mean over
-    the last ``last`` s of the record; nan if it does not turn (SDCB)."""
-    w = np.asarray(intermediate_speed, dtype=float)
-    inner = w if inner_speed is None else np.asarray(inner_speed, dtype=float)
-    t_up, _ = plant_metrics.intermediate_spinup_time_and_ratio(_rel(t, t_cut), inner, w, last, fraction)
+def intermediate_race_spin_up_time(t, intermediate_speed, t_cut, inner_speed):
+    """t_bo (s after the cut): the fitted approach of w_bo / w_bi reaches 95 % of its steady
+    ratio (:func:`amb_plant.metrics.intermediate_race_approach`); nan if it does not turn (SDCB)
+    or the record is too short to tell."""
+    t_up, _ = plant_metrics.intermediate_spinup_time_and_ratio(
+        _rel(t, t_cut), np.asarray(inner_speed, dtype=float), np.asarray(intermediate_speed, dtype=float))
     return _nan(t_up)
 
 
-def speed_ratio(t, numerator_speed, denominator_speed, t_cut, last=0.1):
-    """mean(numerator) / mean(denominator) over the last ``last`` s of the record (which must lie
-    after the cut); nan if the numerator does not turn or the record is shorter."""
+def speed_ratio(t, numerator_speed, denominator_speed, t_cut):
+    """The steady ratio numerator / denominator of the fitted approach (the intermediate race's
+    to the inner race's speed); nan if the numerator does not turn or the record is too short."""
     _, ratio = plant_metrics.intermediate_spinup_time_and_ratio(
-        _rel(t, t_cut), np.asarray(denominator_speed, dtype=float), np.asarray(numerator_speed, dtype=float), last)
+        _rel(t, t_cut), np.asarray(denominator_speed, dtype=float), np.asarray(numerator_speed, dtype=float))
     return _nan(ratio)
+
+
+#: the stretch after the cut the fit of t_bo and the speed ratio needs at the least (s)
+APPROACH_NEEDS_S = plant_metrics.APPROACH_FIT_FROM_S + plant_metrics.APPROACH_MIN_SPAN_S
 
 
 def heat_since_cut(t, energy, t_cut, at=0.2):
@@ -173,7 +179,7 @@ def _reasons(values: dict, needs: dict, cov: Coverage, why_nan: dict) -> dict:
 
 def drop_metrics(t, col: Mapping[str, np.ndarray], t_cut, journal_radius, bore_radius, cb="left",
                  force_window=0.2, heat_at=0.2, t_end=None, end_reason=END_OF_RECORD,
-                 speed_window=SPEED_WINDOW_S, last=0.1) -> dict:
+                 speed_window=SPEED_WINDOW_S) -> dict:
     """All metrics of one CB from truth columns (names of amb_plant.truth.TRUTH_COLUMNS), over
     the record up to ``t_end`` (default its end). ``not_covered``: {metric: why it is nan}."""
     t = np.asarray(t, dtype=float)
@@ -197,22 +203,24 @@ def drop_metrics(t, col: Mapping[str, np.ndarray], t_cut, journal_radius, bore_r
         "inner_race_spin_up_s": inner_race_spin_up_time(tc, c["rotor_speed"], g("inner_race_speed"), t_cut,
                                                         journal_radius, bore_radius, window=speed_window),
         "intermediate_race_spin_up_s": intermediate_race_spin_up_time(
-            tc, g("intermediate_race_speed"), t_cut, last, inner_speed=g("inner_race_speed")),
+            tc, g("intermediate_race_speed"), t_cut, g("inner_race_speed")),
         "intermediate_to_inner_speed_ratio": speed_ratio(tc, g("intermediate_race_speed"), g("inner_race_speed"),
-                                                         t_cut, last),
+                                                         t_cut),
         "rub_heat_0_2s_J": heat_since_cut(tc, g("rub_heat"), t_cut, heat_at),
         "bearing_heat_0_2s_J": heat_since_cut(tc, g("bearing_heat"), t_cut, heat_at),
         "max_temperature_rise_K": max_temperature_rise(tc, g("inner_race_temperature"), t_cut),
     }
     needs = {"peak_contact_force_N": (0.0, force_window), "peak_contact_force_time_s": (0.0, force_window),
              "orbit_angular_range_deg": (0.0, force_window), "peak_journal_radius_m": (0.0, 0.01),
-             "intermediate_race_spin_up_s": (0.0, last), "intermediate_to_inner_speed_ratio": (0.0, last),
+             "intermediate_race_spin_up_s": (0.0, APPROACH_NEEDS_S),
+             "intermediate_to_inner_speed_ratio": (0.0, APPROACH_NEEDS_S),
              "rub_heat_0_2s_J": (0.0, heat_at), "bearing_heat_0_2s_J": (0.0, heat_at),
              "max_temperature_rise_K": (0.0, 0.0)}
     turns = bool(np.any(g("intermediate_race_speed")[tc >= t_cut] != 0.0))
     why = {"inner_race_spin_up_s": spin_up_reason(cov),
            "intermediate_race_spin_up_s": "no intermediate race turns (SDCB)" if not turns else
-           "not reached", "intermediate_to_inner_speed_ratio": "no intermediate race turns (SDCB)"}
+           "not reached", "intermediate_to_inner_speed_ratio": "no intermediate race turns (SDCB)" if not turns else
+           "not reached"}
     values["not_covered"] = _reasons(values, needs, cov, why)
     values.update(_record(t, t_cut, cov))
     return values
@@ -229,7 +237,7 @@ def _record(t, t_cut, cov: Coverage) -> dict:
 
 
 def instrument_metrics(t_cut, t_end, end_reason=END_OF_RECORD, speed=None, temperature=None, cb_plane=None,
-                       journal_radius=None, bore_radius=None, cb="left", last=0.1) -> dict:
+                       journal_radius=None, bore_radius=None, cb="left") -> dict:
     """The metrics the emulated instruments give, over the record up to ``t_end``.
 
     ``speed``: (t, {joint name: /daq/speed velocity}) - means over the stripe window already;
@@ -247,9 +255,9 @@ def instrument_metrics(t_cut, t_end, end_reason=END_OF_RECORD, speed=None, tempe
             not_covered["inner_race_spin_up_s"] = spin_up_reason(cov)
         if mid is not None:
             _, mid = _clip(st, t_end, mid)
-            out["intermediate_race_spin_up_s"] = intermediate_race_spin_up_time(ts, mid, t_cut, last, inner_speed=inner)
-            out["intermediate_to_inner_speed_ratio"] = speed_ratio(ts, mid, inner, t_cut, last)
-            reason = cov.window(0.0, last) or ("no intermediate race turns (SDCB)"
+            out["intermediate_race_spin_up_s"] = intermediate_race_spin_up_time(ts, mid, t_cut, inner)
+            out["intermediate_to_inner_speed_ratio"] = speed_ratio(ts, mid, inner, t_cut)
+            reason = cov.window(0.0, APPROACH_NEEDS_S) or ("no intermediate race turns (SDCB)"
                                                if not np.any(mid[ts >= t_cut] != 0.0) else None)
             for key in ("intermediate_race_spin_up_s", "intermediate_to_inner_speed_ratio"):
                 if reason and math.isnan(out[key]):

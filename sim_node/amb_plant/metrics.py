@@ -8,8 +8,10 @@ does not apply (e.g. the intermediate race of an SDCB) or that the record is too
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import curve_fit
 
 from .truth import COLUMN
 
@@ -41,6 +43,20 @@ SPINUP_BAND = 0.10
 #: ... and it must stay in the band this long (s): an impact that briefly matches the speeds is
 #: not counted. Between 5 and 40 ms the result does not move on those runs.
 SPINUP_HOLD_S = 0.02
+
+#: t_bo and the speed ratio come from a fit of the intermediate race's approach to its steady
+#: speed ratio (:func:`intermediate_race_approach`) over the record from this time after the cut
+#: (s): past the inner race's spin-up (t_bi ~ 35 ms), while w_bi still ramps the ratio means little.
+APPROACH_FIT_FROM_S = 0.05
+#: the fit is made on the ratio sampled every APPROACH_GRID_S (s) ...
+APPROACH_GRID_S = 1e-3
+#: ... over at least this long a stretch (s) ...
+APPROACH_MIN_SPAN_S = 0.1
+#: ... and only a record that shows at least this fraction of the fitted steady ratio is read:
+#: shorter ones would extrapolate more than they measure (None, "not reached")
+APPROACH_MIN_SEEN = 0.5
+#: t_bo: the time the fitted approach reaches this fraction of the steady ratio
+APPROACH_LEVEL = 0.95
 
 
 def _first_time(t, condition):
@@ -106,19 +122,69 @@ def inner_race_spinup_time(t, rotor_speed, inner_race_speed, journal_radius, bor
     return first_sustained(t, inside, hold)
 
 
-def intermediate_spinup_time_and_ratio(t, inner_race_speed, mid_race_speed, window=0.1, level=0.95):
-    """(first time w_bo reaches ``level`` of its mean over the last ``window`` s,
-    mean w_bo / mean w_bi over that window). (None, None) if w_bo never moves or the record is
-    shorter than the window."""
-    if t.size == 0 or t[-1] - max(t[0], 0.0) < window:
-        return None, None
-    last = t >= t[-1] - window
-    mid_mean = float(np.mean(mid_race_speed[last]))
-    inner_mean = float(np.mean(inner_race_speed[last]))
-    if mid_mean == 0.0:
-        return None, None
-    t_up = _first_time(t, (t >= 0) & (mid_race_speed >= level * mid_mean))
-    return t_up, (mid_mean / inner_mean if inner_mean != 0.0 else None)
+@dataclass(frozen=True)
+class Approach:
+    """The intermediate race's approach to its steady speed ratio, q(t) = w_bo / w_bi fitted with
+    q_inf (1 - exp(-(t - t0) / tau)) (see :func:`intermediate_race_approach`)."""
+    t_level: float           # t_bo: q reaches ``level`` q_inf (s after the cut)
+    steady_ratio: float      # q_inf
+    time_constant: float     # tau (s)
+    start: float             # t0 (s after the cut)
+    residual: float          # RMS of q - fit over the fitted stretch
+    level: float
+
+
+def _approach_curve(t, steady_ratio, time_constant, start):
+    return steady_ratio * (1.0 - np.exp(-(t - start) / time_constant))
+
+
+def intermediate_race_approach(t, inner_race_speed, mid_race_speed, fit_from=APPROACH_FIT_FROM_S,
+                               level=APPROACH_LEVEL, grid=APPROACH_GRID_S) -> Approach | None:
+    """t_bo and the steady speed ratio, independent of how long the record is.
+
+    Eq. 17's intermediate race, J_bo dw_bo/dt = 2 T_i(w_bi - w_bo) - T_o(w_bo), is driven by the
+    two 61801s' drag and braked by the 61805's; with w_bi held by the journal (after t_bi) it
+    relaxes to the ratio q_inf where the torques balance, at a rate set by the torques' slopes:
+    near q_inf, tau = J_bo / (2 dT_i/dw_rel + dT_o/dw_bo) (eq. 21's viscous part grows as
+    n^(2/3), so dT/dw = 2 T_v / (3 w)). That first-order approach is fitted to q(t) over
+    [fit_from, end of record] on a ``grid`` s grid (least squares, scipy.optimize.curve_fit), and
+    t_bo = t0 + tau ln(1 / (1 - level)). None if w_bo does not turn, the stretch is shorter than
+    APPROACH_MIN_SPAN_S, the fit fails, or the record shows less than APPROACH_MIN_SEEN of q_inf.
+
+    (A level of the *last* stretch's mean, this function's predecessor, read ~0.76 of the record
+    length for any record shorter than the approach: 0.23 s in 0.3 s, 0.39 s in 0.5 s, 0.65 s in
+    1 s of the same drop; this reads 0.67-0.73 s from all three.)
+    """
+    t = np.asarray(t, dtype=float)
+    inner = np.asarray(inner_race_speed, dtype=float)
+    mid = np.asarray(mid_race_speed, dtype=float)
+    if t.size < 2 or not np.any(mid[t >= 0] != 0.0) or t[-1] - fit_from < APPROACH_MIN_SPAN_S:
+        return None
+    g = np.arange(fit_from, t[-1], grid)
+    w_bi = np.interp(g, t, inner)
+    if np.any(w_bi == 0.0):
+        return None
+    q = np.interp(g, t, mid) / w_bi
+    q_seen = float(np.mean(q[g >= g[-1] - 10 * grid]))
+    if not q_seen > 0.0:
+        return None
+    try:
+        (q_inf, tau, t0), _ = curve_fit(_approach_curve, g, q, p0=(1.2 * q_seen, (g[-1] - fit_from) / 2, 0.0),
+                                        bounds=((0.0, 1e-4, -1.0), (1.0, 1e3, float(g[0]))))
+    except (RuntimeError, ValueError):
+        return None
+    if q_seen < APPROACH_MIN_SEEN * q_inf:
+        return None
+    residual = float(np.sqrt(np.mean((q - _approach_curve(g, q_inf, tau, t0)) ** 2)))
+    return Approach(float(t0 + tau * math.log(1.0 / (1.0 - level))), float(q_inf), float(tau), float(t0),
+                    residual, level)
+
+
+def intermediate_spinup_time_and_ratio(t, inner_race_speed, mid_race_speed):
+    """(t_bo, steady w_bo / w_bi) of :func:`intermediate_race_approach`; (None, None) when it
+    cannot tell (no intermediate race turns, a record too short)."""
+    fit = intermediate_race_approach(t, inner_race_speed, mid_race_speed)
+    return (None, None) if fit is None else (fit.t_level, fit.steady_ratio)
 
 
 def value_at(t, values, when):

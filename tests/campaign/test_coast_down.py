@@ -27,15 +27,18 @@ def test_coast_down_summary_equals_the_full_record(full_record):
     `amb-drop --after-drop T` (same steps), but keeps full-rate rows only for the first 0.3 s and
     the last 0.15 s. amb-drop's keys must still come out equal: their windows lie in the head and
     the tail, and the peak radius survives because each decimation bin keeps its largest-radius
-    row. The one key read in the decimated stretch, t_bo (first time the intermediate race
-    reaches 95 % of its final mean speed, ~0.4 s), may move by at most one 1 ms bin."""
+    row. The keys read in the decimated stretch, t_bo and the steady speed ratio (a fit of the
+    intermediate race's approach over 0.05 s to the end, on a 1 ms grid interpolated from the rows),
+    may move by 0.5 %: the kept row of each bin is the one of largest journal radius, i.e. an
+    impact's, where the inner race's speed wobbles by ~0.5 % (measured: 0.2 % on t_bo)."""
     ref, _ = full_record
     drop = run_streamed_drop(load_parameters(), "ddcb", 1, Duration(after_drop_s=None, until_hz=1.0, max_s=T))
     s = drop.summary
     assert ref["t_intermediate_race_spinup_s"] > HEAD_S            # the check below means something
-    assert s["t_intermediate_race_spinup_s"] == pytest.approx(ref["t_intermediate_race_spinup_s"], abs=1e-3)
+    for key in ("t_intermediate_race_spinup_s", "intermediate_to_inner_speed_ratio"):
+        assert s[key] == pytest.approx(ref[key], rel=5e-3)
     for k, v in ref.items():
-        if k not in ("wall_s", "t_intermediate_race_spinup_s"):
+        if k not in ("wall_s", "t_intermediate_race_spinup_s", "intermediate_to_inner_speed_ratio"):
             assert s[k] == v, k
     # the kept rows are rows of the full record: all of the head and of the last TAIL_S, and in
     # between, per 1 ms bin, the full record's row of largest left journal radius

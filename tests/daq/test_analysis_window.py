@@ -152,7 +152,8 @@ def test_analysis_ends_at_the_first_restore(two_drops, tmp_path):
 
 def test_a_short_bag_reports_what_it_covers(ddcb_drop, tmp_path):
     """A drop whose record ends 0.138 s after the cut: the 0-0.2 s figures are n/a, t_bi (~0.035 s,
-    held 20 ms) is there, the 'last 0.1 s' figures use 0.038-0.138 s, and the length is printed."""
+    held 20 ms) is there, t_bo and the speed ratio (a fit that needs 0.05-0.15 s at the least) are
+    n/a with that reason, and the length is printed."""
     r = ddcb_drop
     keep = r.t <= r.t_cut + 0.138
     short = replace(r, t=r.t[keep], truth=r.truth[keep], events=[e for e in r.events if e.t <= r.t_cut + 0.138])
@@ -160,8 +161,8 @@ def test_a_short_bag_reports_what_it_covers(ddcb_drop, tmp_path):
     sim = run["sim"]
     assert run["analysis_end_reason"] == "end of the record"
     assert run["record_after_cut_s"] == pytest.approx(0.138, abs=1e-5)
-    for key in ("peak_contact_force_N", "orbit_angular_range_deg", "rub_heat_0_2s_J"):
+    for key in ("peak_contact_force_N", "orbit_angular_range_deg", "rub_heat_0_2s_J", "intermediate_race_spin_up_s",
+                "intermediate_to_inner_speed_ratio"):
         assert sim[key] is None and "analysis ends 0.138 s after the cut (end of the record)" in sim["not_covered"][key]
     assert 0.02 < sim["inner_race_spin_up_s"] < 0.06
-    assert sim["intermediate_race_spin_up_s"] is not None
     assert "record 0.138 s after the cut" in md

@@ -11,6 +11,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from amb_daq.offline import record_drop
+from amb_plant.metrics import intermediate_race_approach
 
 
 @pytest.fixture(scope="module")
@@ -87,12 +88,17 @@ def test_report_figures_and_summary_recomputed_from_the_bag(bags, tmp_path, para
         T = col["left_inner_race_temperature"]
         assert s["max_temperature_rise_K"] == pytest.approx(T[t >= t_cut].max() - np.interp(t_cut, t, T))
         assert s["inner_race_spin_up_s"] == pytest.approx(_spin_up(col, t_cut, params), abs=1.5e-5)
-        tail = t >= t[-1] - 0.1
-        ratio = col["left_intermediate_race_speed"][tail].mean() / col["left_inner_race_speed"][tail].mean()
+        # t_bo and the steady ratio: the fitted approach on the speeds this test decoded from the bag
+        # (the report must read the same rows), near the viscous torque balance's 0.142 (README)
+        mid, inner = col["left_intermediate_race_speed"], col["left_inner_race_speed"]
+        fit = intermediate_race_approach(t - t_cut, inner, mid)
         if cb == "sdcb":
-            assert ratio == 0.0 and s["intermediate_to_inner_speed_ratio"] is None   # no intermediate race
+            assert not np.any(mid != 0.0) and fit is None                   # no intermediate race
+            assert s["intermediate_to_inner_speed_ratio"] is None and s["intermediate_race_spin_up_s"] is None
         else:
-            assert s["intermediate_to_inner_speed_ratio"] == pytest.approx(ratio)
+            assert s["intermediate_to_inner_speed_ratio"] == pytest.approx(fit.steady_ratio)
+            assert s["intermediate_race_spin_up_s"] == pytest.approx(fit.t_level)
+            assert fit.steady_ratio == pytest.approx(0.142, rel=0.15)
     r = summary["comparison"]["ratios_sim"]
     assert r["ratio_peak_contact_force"] == pytest.approx(
         runs["ddcb"]["sim"]["peak_contact_force_N"] / runs["sdcb"]["sim"]["peak_contact_force_N"])

@@ -4,8 +4,8 @@ the ensemble's own spread and closed forms.
 The stated model is not tuned to the paper's numbers (README, "Results"): where it differs, the
 band says by how much it may, and the quantitative comparison is the ensemble report
 (docs/REPORT.md). Seeds 0-3, 0.3 s after the cut. Measured today (DDCB / SDCB): peak contact force
-285-344 / 450-453 N, t_bi 34.9-36.1 / 36.8-37.7 ms, t_bo 0.228 s, speed ratio 0.089-0.090 over
-0.2-0.3 s, end speed 198.96 / 198.92 Hz, rub heat 0.086-0.091 / 0.083-0.084 J.
+285-344 / 450-453 N, t_bi 34.9-36.1 / 36.8-37.7 ms, t_bo 0.54-0.67 s and steady speed ratio
+0.123-0.136 (fitted approach), end speed 198.96 / 198.92 Hz, rub heat 0.086-0.091 / 0.083-0.084 J.
 """
 import math
 
@@ -55,15 +55,21 @@ def test_inner_race_reaches_the_journal_surface_speed_quickly(runs):
 
 def test_intermediate_race_spins_up_later_and_runs_at_a_fraction_of_the_inner_race(runs):
     """Paper: t_bo = 0.2 s (simulation), 0.15 s (experiment), then about 17 % of the inner-race
-    speed. The model's ratio is lower (Palmgren torque balance, README) but within a factor of two,
-    and it is a property of the bearing, not of the drop: the seeds agree to 5 %. SDCB has no
-    intermediate race."""
+    speed. The stated model spins the 28 g intermediate race up more slowly: its J_bo and the
+    Palmgren drags give a time constant of ~0.26 s (closed form, test_intermediate_race_approach),
+    so t_bo = t0 + tau ln 20 ~ 0.7 s, 3-4x the paper's simulation - the band records that
+    disagreement, it does not hide it (the old reading, 95 % of the last 0.1 s's mean, gave 0.23 s
+    here only because these records are 0.3 s long). The steady ratio is the viscous torque
+    balance's 0.142 (README), below the paper's 0.17 but within a factor of two. From these 0.3 s
+    records it is an extrapolation (they show ~70 % of the approach, and each seed's bouncing drives
+    the race differently at first): the seeds' fits spread by ~10 % (0.123-0.136), all below the
+    closed form, so the band is 15 % of the median. SDCB has no intermediate race."""
     t_bo = values(runs, "ddcb", "t_intermediate_race_spinup_s")
-    assert PAPER_T_BO_S[0] < np.median(t_bo) < 1.5 * PAPER_T_BO_S[1]
+    assert 2.5 * PAPER_T_BO_S[1] < np.median(t_bo) < 5 * PAPER_T_BO_S[1]
     assert np.median(t_bo) > 4 * med(runs, "ddcb", "t_inner_race_spinup_s")
     ratio = values(runs, "ddcb", "intermediate_to_inner_speed_ratio")
     assert 0.5 * PAPER_SPEED_RATIO < np.median(ratio) < PAPER_SPEED_RATIO
-    assert ratio.max() - ratio.min() < 0.05 * np.median(ratio)
+    assert ratio.max() - ratio.min() < 0.15 * np.median(ratio)
     assert all(r["intermediate_to_inner_speed_ratio"] is None for r in runs["sdcb"])
 
 
