@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from amb_plant import Plant, Recorder, load_parameters
+from amb_plant.integrate import stepper as S
 from amb_plant.metrics import drop_summary
 from amb_plant.model import layout as L
 from amb_plant.model.plant import state_scales
@@ -63,9 +64,10 @@ SCIPY = {"RK45": (1e-5, 1e-6, 1e-7), "LSODA": (1e-5, 1e-6, 1e-7), "BDF": (1e-5, 
 BASELINE = ("DOPRI5", 1e-6)
 
 
-def from_cut(cut, method, rtol):
-    """A new plant with ``method``/``rtol`` in the cut plant's state (same modes, inputs, time)."""
-    twin = Plant(cut.params, cut.catcher, seed=cut.seed, rtol=rtol, method=method)
+def from_cut(cut, method, rtol, params=None):
+    """A new plant with ``method``/``rtol`` in the cut plant's state (same modes, inputs, time);
+    ``params``: other parameters for the new plant (default the cut plant's)."""
+    twin = Plant(params or cut.params, cut.catcher, seed=cut.seed, rtol=rtol, method=method)
     twin.set_state(cut.y)
     twin.t, twin.h = cut.t, cut.h
     twin.mode[:] = cut.mode
@@ -73,8 +75,11 @@ def from_cut(cut, method, rtol):
     return twin
 
 
-def drop_metrics(params, cut, method, rtol, duration=DROP_S):
-    plant = from_cut(cut, method, rtol)
+def drop_metrics(params, cut, method, rtol, duration=DROP_S, trace_rows=0):
+    """Drop from ``cut`` with ``params``: amb-drop's physics figures and the cost. With
+    ``trace_rows`` the stepper's trace of the first that many attempted steps is returned too."""
+    plant = from_cut(cut, method, rtol, params)
+    plant.trace = np.zeros((trace_rows, S.TRACE_WIDTH))
     rec = Recorder(1.0 / params.simulation.output_rate, plant.t)
     t_cut = plant.t
     stats0 = plant.stats.copy()
@@ -87,7 +92,8 @@ def drop_metrics(params, cut, method, rtol, duration=DROP_S):
     truth = truth_rows(params, t, y, aux, modes)
     summary = drop_summary(t - t_cut, truth, params, "ddcb")
     d = plant.stats - stats0
-    return dict(summary=summary, wall=wall, rhs=int(d[0]), accepted=int(d[1]), rejected=int(d[2]))
+    return dict(summary=summary, wall=wall, rhs=int(d[0]), accepted=int(d[1]), rejected=int(d[2]),
+                trace=plant.trace[:plant.stats[S.STAT_TRACE]], events=plant.events, t_cut=t_cut)
 
 
 def window_state(cut, method, rtol, duration=WINDOW_S):
