@@ -45,7 +45,10 @@ of bench_physics.py / work_precision.py); only the drop runs with the scaled mas
 4. **ROS34PW2's W.** Its block Jacobian (8 evaluations) is rebuilt after JACOBIAN_AGE_LIMIT (10)
    accepted steps, after a rejection and at every advance call. The lightest scale is rerun with
    the W rebuilt every step and with it kept until a rejection or a new call, to show what the
-   rebuilds cost (the constant is set on amb_plant.model.plant for these runs only).
+   rebuilds cost (the constant is set on amb_plant.model.plant for these runs only). Printed too:
+   ROS34PW2's stability functions on the negative real axis, R(z) of the solution (L-stable,
+   R(-inf) = 0) and R_hat(z) of the embedded solution (R_hat(-inf) = -0.48): the error estimate
+   (R - R_hat) of a stiff component does not vanish with h lambda -> -inf.
 
 Usage: python bench/race_mass_study.py [--quick] [--duration S] [--figure PATH] [--json PATH]
 """
@@ -153,6 +156,16 @@ def mode_label(jac, lam, names, scales):
     return names[int(np.argmax(np.abs(v[:, j]) / scales))]
 
 
+def fmt(z):
+    return f"{z.real:10.3e}{z.imag:+.2e}i"
+
+
+def described(z, name):
+    """|lambda| (1/s), the state of its mode and, for a complex one, its frequency."""
+    freq = "" if abs(z.imag) < 1e-6 * abs(z) else f" {abs(z.imag) / 2e3 / math.pi:.0f} kHz"
+    return f"{abs(z):.2e} ({name}{freq})"
+
+
 def stiffness_study(params_by_scale, cut, states, names):
     mass1 = params_by_scale[1.0].cb.inner_race_mass
     block = race_block_indices()[0]
@@ -161,10 +174,11 @@ def stiffness_study(params_by_scale, cut, states, names):
     for si, state in enumerate(states):
         jac1 = jacobian(params_by_scale[1.0], cut, state)
         coeff = chain_coefficients(jac1, mass1)
+        m_star = [c * c / max(4 * k, 1e-30) for k, c in coeff]          # critical masses (kg)
         print(f"\ncontact state {si + 1}: t = {(state[0] - cut.t) * 1e3:.2f} ms after the cut, F_n = {state[3]:.0f} N, "
               f"mode {state[2].tolist()}; inner race along the normal k = {coeff[0][0]:.3g} N/m, c = {coeff[0][1]:.0f} "
-              f"N s/m (m* = c^2/4k = {coeff[0][1] ** 2 / (4 * coeff[0][0]) * 1e3:.3f} g), tangential k = "
-              f"{coeff[1][0]:.3g} N/m, c = {coeff[1][1]:.0f} N s/m (m* = {coeff[1][1] ** 2 / max(4 * coeff[1][0], 1e-30) * 1e3:.3f} g)")
+              f"N s/m (m* = c^2/4k = {m_star[0] * 1e3:.3f} g), tangential k = "
+              f"{coeff[1][0]:.3g} N/m, c = {coeff[1][1]:.0f} N s/m (m* = {m_star[1] * 1e3:.3f} g)")
         print(f"  {'scale':>5s} {'m_i g':>7s} | normal pair: closed form | full Jacobian nearest | race block nearest | "
               f"tangential fast root: closed form / Jacobian | fastest 3 of the full Jacobian (state of the mode) | "
               f"DOPRI5 h bound 3.3/|lambda|max")
@@ -191,12 +205,9 @@ def stiffness_study(params_by_scale, cut, states, names):
                              race_block_nearest=[[z.real, z.imag] for z in near_block],
                              fastest=[[z.real, z.imag, n] for z, n in top], dopri5_h_bound_s=h_bound))
 
-            def fmt(z):
-                return f"{z.real:10.3e}{z.imag:+.2e}i"
             print(f"  {scale:5.2f} {mass * 1e3:7.3f} | {fmt(pred[0])} {fmt(pred[1])} | {fmt(near[0])} {fmt(near[1])} | "
                   f"{fmt(near_block[0])} {fmt(near_block[1])} | {fmt(pred[3])} / {fmt(near[3])} | "
-                  + ", ".join(f"{abs(z):.2e} ({n}{'' if abs(z.imag) < 1e-6 * abs(z) else f' {abs(z.imag) / 2e3 / math.pi:.0f} kHz'})"
-                              for z, n in top)
+                  + ", ".join(described(z, n) for z, n in top)
                   + f" | {h_bound * 1e6:.3f} us")
         out.append(dict(t_after_cut_s=state[0] - cut.t, normal_force_N=state[3], mode=state[2].tolist(),
                         normal_k_N_per_m=coeff[0][0], normal_c_N_s_per_m=coeff[0][1],
@@ -293,7 +304,10 @@ def main(argv=None):
             continue
         print(f"chaos floor {SHORT[key]:8s}: scale-1 DOPRI5 seeds " + " / ".join(f"{v:.4g}" for v in vals)
               + f", scatter (sample std / median) {np.std(vals, ddof=1) / abs(np.median(vals)) * 100:.1f} %")
-    print(f"\n{'scale':>5s} {'method':8s} {'rhs evals':>10s} {'accepted':>9s} {'rej':>7s} {'wall s':>7s} {'sim/wall':>8s} | "
+    print("\nevals x, speed x: relative to scale-1 DOPRI5 (same run, drops interleaved); figures: median change vs "
+          "scale-1 DOPRI5, in brackets the allowance (test_convergence.py's rule)")
+    print(f"{'scale':>5s} {'method':8s} {'rhs evals':>10s} {'accepted':>9s} {'rej':>7s} {'wall s':>7s} {'sim/wall':>8s} "
+          f"{'evals x':>7s} {'speed x':>7s} | "
           + " ".join(f"{SHORT[k]:>15s}" for k in FIGURES) + "  (median change, * = outside the allowance)")
     table = []
     for scale in scales:
@@ -309,6 +323,9 @@ def main(argv=None):
                        holders=[r["holders"] for r in rr],
                        figures={k: compare(rr, ref, k) for k in FIGURES},
                        summaries=[r["summary"] for r in rr])
+            base = table[0] if table else row          # scale 1, DOPRI5 comes first
+            row.update(rhs_vs_reference=row["rhs"] / base["rhs"],
+                       speed_vs_reference=row["sim_per_wall"] / base["sim_per_wall"])
             table.append(row)
 
             def cell(c):
@@ -316,7 +333,8 @@ def main(argv=None):
                     return f"{'n/a':>15s}"
                 return f"{c['median_change'] * 100:+6.1f}%{'*' if not c['within'] else ' '}(±{c['allowance'] * 100:4.1f})"
             print(f"{scale:5.2f} {method:8s} {row['rhs']:10.0f} {row['accepted']:9.0f} {row['rejected']:7.0f} "
-                  f"{row['wall']:7.2f} {row['sim_per_wall']:8.2f} | " + " ".join(cell(row["figures"][k]) for k in FIGURES))
+                  f"{row['wall']:7.2f} {row['sim_per_wall']:8.2f} {row['rhs_vs_reference']:7.2f} "
+                  f"{row['speed_vs_reference']:7.2f} | " + " ".join(cell(row["figures"][k]) for k in FIGURES))
     print("per-seed changes of the figures (seeds " + ", ".join(map(str, seeds)) + "):")
     for row in table:
         print(f"  {row['scale']:5.2f} {row['method']:8s}: " + "; ".join(
