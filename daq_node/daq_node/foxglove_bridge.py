@@ -25,25 +25,22 @@ range; so does a port that cannot be bound. SIGINT/SIGTERM stop the server and e
 """
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
 
-import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
 from amb_daq.live_view import (DEFAULT_PORT, RECORDING_TOPIC, SERVICES, LiveView, LiveViewError, is_loopback,
                                 live_topics)
 from daq_node.node import MSG_CLASSES
+from daq_node.process import ParameterSetupError, run
 from amb_ros.lockstep import NotExecuted
 
 # name -> (default, type, description with unit, range or None, read_only)
@@ -80,10 +77,6 @@ def _qos(q: dict) -> QoSProfile:
 
 def _ignore(_msg) -> None:
     pass
-
-
-class ParameterSetupError(RuntimeError):
-    """A start-up parameter is refused: the message is the one line to print."""
 
 
 class FoxgloveBridge(Node):
@@ -198,43 +191,27 @@ class FoxgloveBridge(Node):
         return serialize_message(response)
 
 
+def _serve(node, executor, stop):
+    next_poll = time.monotonic()
+    while not stop.set:
+        wait = max(next_poll - time.monotonic(), 0.0)
+        if node.calls_in_flight:
+            executor.spin_once(timeout_sec=wait)    # the answers of forwarded service calls
+        else:
+            time.sleep(wait)                         # the topics are polled, not spun
+        if time.monotonic() >= next_poll:
+            node.poll()
+            next_poll = max(next_poll + node.poll_period_s, time.monotonic())
+
+
+def _close(node) -> str:
+    node.view.close()
+    return (f"forwarded {sum(node.view.forwarded.values())} messages, "
+            f"{sum(node.view.dropped.values())} thinned out")
+
+
 def main(args=None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"signal": None}
-
-    def on_signal(signum, _frame):
-        stop["signal"] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    try:
-        node = FoxgloveBridge()
-    except ParameterSetupError as exc:
-        print(f"foxglove_bridge: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        next_poll = time.monotonic()
-        while stop["signal"] is None:
-            wait = max(next_poll - time.monotonic(), 0.0)
-            if node.calls_in_flight:
-                executor.spin_once(timeout_sec=wait)    # the answers of forwarded service calls
-            else:
-                time.sleep(wait)                         # the topics are polled, not spun
-            if time.monotonic() >= next_poll:
-                node.poll()
-                next_poll = max(next_poll + node.poll_period_s, time.monotonic())
-    finally:
-        node.view.close()
-        node.get_logger().info(f"shutdown ({signal.Signals(stop['signal']).name if stop['signal'] else 'exit'}): "
-                               f"forwarded {sum(node.view.forwarded.values())} messages, "
-                               f"{sum(node.view.dropped.values())} thinned out")
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run("foxglove_bridge", FoxgloveBridge, _serve, _close, args)
 
 
 if __name__ == "__main__":

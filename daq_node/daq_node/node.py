@@ -38,17 +38,13 @@ SIGINT and SIGTERM finish the open bag (summary, metadata.yaml) before exiting.
 from __future__ import annotations
 
 import json
-import signal
 import sys
 
-import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-from rclpy.signals import SignalHandlerOptions
 
 from std_msgs.msg import Float64MultiArray, String
 from sensor_msgs.msg import JointState, Temperature
@@ -62,6 +58,8 @@ from amb_daq.session import (OUTPUT_TOPICS, DaqSession, RosbagsCodec, SessionOpt
                              subscribed_inputs)
 from amb_plant import ParameterError, load_parameters
 
+from .process import ParameterSetupError, run
+
 MSG_CLASSES = {
     "std_msgs/msg/Float64MultiArray": Float64MultiArray, "std_msgs/msg/String": String,
     "sensor_msgs/msg/JointState": JointState, "sensor_msgs/msg/Temperature": Temperature,
@@ -69,10 +67,6 @@ MSG_CLASSES = {
     "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
 }
 CHOICES = {"catcher": ("ddcb", "sdcb"), "compression": ("zstd", "lz4", "none")}
-
-
-class ParameterSetupError(RuntimeError):
-    """A start-up parameter is refused: the message is the one line to print."""
 
 
 def _qos_from_dict(q) -> QoSProfile:
@@ -334,34 +328,13 @@ class DaqNode(Node):
         return resp
 
 
+def _spin(node, executor, stop):
+    while not stop.set:
+        executor.spin_once(timeout_sec=0.1)
+
+
 def main(args=None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"signal": None}
-
-    def on_signal(signum, _frame):
-        stop["signal"] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    try:
-        node = DaqNode()
-    except ParameterSetupError as exc:
-        print(f"daq_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while stop["signal"] is None:
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        ok, text = node.session.close()
-        node.get_logger().info(f"shutdown ({signal.Signals(stop['signal']).name if stop['signal'] else 'exit'}): "
-                               f"{text}")
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run("daq_node", DaqNode, _spin, lambda node: node.session.close()[1], args)
 
 
 if __name__ == "__main__":
