@@ -17,7 +17,26 @@ import time
 import pytest
 import yaml
 
-from _graph import STARTUP_S
+from _graph import STARTUP_S, Domain, Observer, bench
+
+
+@pytest.fixture(scope="module")
+def paper_bench():
+    """(domain, observer) of one default bench (sim_node + controller_node) shared by the tests that
+    start the default bench: starting one costs ~5 s here. The frames test only reads the latched
+    frames and the 1 kHz topics; the late-joiner test needs a session without an earlier cut, which
+    the frames test never makes, so the two tests pass in either order on the one bench."""
+    domain = Domain()
+    obs = Observer(domain)
+    b = None
+    try:
+        b = bench(domain).start()
+        yield domain, obs
+    finally:
+        if b is not None:
+            b.stop()
+        obs.close()
+        domain.release()
 
 
 class LateJoiner:
@@ -65,9 +84,9 @@ def _state_joiner(domain):
     return LateJoiner(domain, "/amb/plant_state", String, LS.PLANT_STATE_QOS)
 
 
-def test_a_late_joiner_after_a_drop_gets_the_start_and_the_power_cut(params, domain, observer, start_bench):
+def test_a_late_joiner_after_a_drop_gets_the_start_and_the_power_cut(params, paper_bench):
+    domain, observer = paper_bench
     ts = 1.0 / params.controller.sample_rate
-    start_bench()
     ok, message = observer.trigger("restore")
     assert ok, message
     ok, message = observer.trigger("fail")
@@ -130,11 +149,10 @@ def _check_frames(transforms):
         assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0), (child, q)
 
 
-def test_the_frames_the_headers_name_are_latched_with_the_catcher_planes_at_minus_plus_l_b(domain, observer,
-                                                                                          start_bench):
+def test_the_frames_the_headers_name_are_latched_with_the_catcher_planes_at_minus_plus_l_b(paper_bench):
     from geometry_msgs.msg import TransformStamped
     from amb_ros import lockstep as LS
-    start_bench()
+    domain, observer = paper_bench
     observer.wait_for(lambda: len(observer.joints) > 0 and len(observer.contacts["left"]) > 0, STARTUP_S,
                       "joint states and contact wrenches")
     late = LateJoiner(domain, "/amb/frames", TransformStamped, LS.static_frames_qos(3))
