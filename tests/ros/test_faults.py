@@ -176,7 +176,7 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_exits_badly_on_sigint(domai
 
 def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, observer):
     p, lines, reader = _up_until(domain, lambda ls: any("controller answered" in ln for ln in ls),
-                                 args=("--stop-grace", "8"))
+                                 args=("--stop-grace", "5"))
     ctrl = None
     try:
         ok, message = observer.trigger("restore")
@@ -184,7 +184,10 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, ob
         import psutil
         (ctrl,) = [c for c in psutil.Process(p.pid).children() if "controller_node.node" in " ".join(c.cmdline())]
         # SIGSTOP: it can no longer handle SIGINT or SIGTERM, only be killed. (sim_node, whose reliable
-        # reader is frozen, takes ~3 s to stop: the grace of 8 s leaves it room)
+        # reader is frozen, takes ~3 s to stop: a grace of 5 s leaves it room; should it take longer
+        # it gets SIGTERM and still exits 0, which is what the summary line is checked for. The
+        # stopped controller costs grace + amb-bench's 5 s of SIGTERM before SIGKILL, so a shorter
+        # grace is the one knob on this test's length)
         ctrl.suspend()
         p.send_signal(signal.SIGINT)
         p.wait(60)
@@ -192,7 +195,7 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_had_to_be_killed(domain, ob
         out = "\n".join(lines)
         assert p.returncode == 1, out
         assert "stopped: sim_node exit 0, controller_node exit -9" in out, out
-        assert ("controller_node did not stop cleanly: killed by SIGKILL; it did not stop within 8 s of SIGINT "
+        assert ("controller_node did not stop cleanly: killed by SIGKILL; it did not stop within 5 s of SIGINT "
                 "and was sent SIGKILL") in out, out
     finally:
         if p.poll() is None:
