@@ -12,7 +12,10 @@ import time
 
 from _graph import STARTUP_S
 
-WAIT_S = 8.0                        # fail_timeout_s and restore_timeout_s: both calls pending this long
+# fail_timeout_s and restore_timeout_s: both calls pending this long. What has to happen inside it:
+# the 1 s settling sleep, one get_parameters answer (ms) and two 1 Hz statuses (<= ~2 s): 6 s leaves
+# ~3 s of margin for a loaded machine (it was 8 s; the claim does not depend on the value)
+WAIT_S = 6.0
 CONTROLLER_STATUS = "amb/controller_node: loop"
 
 
