@@ -23,6 +23,14 @@ from _faults import (Domain, Observer, RecordingWatch, deserialize, metadata_cou
 
 CYCLES = 10
 PRE, POST = 0.005, 0.03             # s of sim time around each cut in each bag
+# s of sim time a bag stays open past its window (and the ring keeps beyond PRE) for late topics.
+# daq_node's default, 0.1 s, covers a power_cut that reaches it ~45 ms late after a controller
+# timeout (docs/FAULTS.md); here every cut comes from /amb/fail in the running loop, and its event
+# reached an rclpy subscriber 0.3-1.2 ms *before* the truth batch holding the cut sample (10 cycles,
+# load average 3-4 on 2 cores). 20 ms is 20 truth batches (~1 s wall at ~2000 lockstep samples/s);
+# it shortens each cycle from ~0.18 to ~0.10 s of sim time. A straggler later than that would
+# show as a missing sample or event in the window checks below: the checks get stricter, not looser.
+SLACK = 0.02
 NODES = ("sim_node", "controller_node", "daq_node")
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
 # memory, judged on cycles 2-10: a leak of the order of one bag's messages (~1-2 MiB per cycle)
@@ -44,7 +52,8 @@ def soak(tmp_path_factory):
     # the plant and the DAQ first: the loop starts when the controller answers, so starting it
     # once every subscriber has matched the truth topic means nobody misses the first samples
     b = start(domain, {"daq_node.bag_dir": str(bags), "daq_node.pre_trigger_s": PRE,
-                       "daq_node.post_trigger_s": POST}, nodes=("sim_node", "daq_node"))
+                       "daq_node.post_trigger_s": POST, "daq_node.arrival_slack_s": SLACK},
+              nodes=("sim_node", "daq_node"))
     ctrl = None
     cycles, rss = [], []
     codes = {}
