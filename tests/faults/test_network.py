@@ -15,6 +15,7 @@ TEST-NET-1, 192.0.2.0/24, which exist only inside these namespaces and are never
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -35,10 +36,11 @@ def _ip(*args):
     return subprocess.run(["ip", *args], capture_output=True, text=True)
 
 
-@pytest.fixture()
-def netns_pair():
-    """(controller-side namespace, rig-side namespace, veth of each); removed at teardown."""
-    tag = str(os.getpid() % 100000)
+@contextlib.contextmanager
+def _netns_pair(suffix=""):
+    """(controller-side namespace, rig-side namespace, veth of each); removed on exit. ``suffix``
+    keeps the names of pairs that exist at the same time apart."""
+    tag = f"{os.getpid() % 100000}{suffix}"
     a, b, va, vb = f"amb_ctl_{tag}", f"amb_rig_{tag}", f"vctl{tag}", f"vrig{tag}"
     steps = [("netns", "add", a), ("netns", "add", b),
              ("link", "add", va, "type", "veth", "peer", "name", vb),
@@ -61,6 +63,12 @@ def netns_pair():
         _ip("netns", "del", a)
         _ip("netns", "del", b)          # deleting a namespace deletes its end of the veth pair
         _ip("link", "del", va)
+
+
+@pytest.fixture()
+def netns_pair():
+    with _netns_pair() as pair:
+        yield pair
 
 
 class NetnsBench(Bench):
@@ -180,34 +188,54 @@ def _only_loopback(sockets):
     assert {addr for addr, _ in sockets} == {"127.0.0.1"}, f"listening beyond loopback: {sorted(set(sockets))}"
 
 
-def test_a_localhost_bench_is_invisible_from_another_machine_and_another_domain(netns_pair, domain):
-    a, b, _va, _vb = netns_pair
-    other = Domain()
-    try:
-        laptops = {
-            "laptop, subnet discovery, same domain": ({**domain.env(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, a),
-            "laptop, localhost discovery, same domain": (domain.env(), a),
-            "bench machine, other domain": (other.env(), b),
-        }
-        results, (rc, out), sockets = _laptops_try_to_fail(domain, b, laptops)
-    finally:
-        other.release()
-    for what, (code, text) in results.items():
-        assert code == 2 and "service /amb/fail not available" in text, f"{what}: {text}"
-    assert rc == 0 and "already levitated (power on" in out, f"nobody tripped the bench: {out}"
-    _only_loopback(sockets)
-
-
 def _static_peer_laptop(domain, a):
     # another machine: Fast DDS defaults (what amb-bench leaves it with SUBNET), names the bench
     return {"laptop, ROS_STATIC_PEERS = bench address": (
         {**domain.env(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": B_ADDR}, a)}
 
 
-def test_a_laptop_naming_the_bench_in_static_peers_cannot_trip_it(netns_pair, domain):
-    a, b, _va, _vb = netns_pair
-    results, (rc, out), sockets = _laptops_try_to_fail(domain, b, _static_peer_laptop(domain, a))
-    for what, (code, text) in results.items():
+def _other_laptops(domain, other, a, b):
+    return {
+        "laptop, subnet discovery, same domain": ({**domain.env(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, a),
+        "laptop, localhost discovery, same domain": (domain.env(), a),
+        "bench machine, other domain": (other.env(), b),
+    }
+
+
+@pytest.fixture(scope="module")
+def closed_bench_attempts():
+    """One closed bench (the defaults) in its namespace, and every laptop of the two tests below
+    calling fail at once against it: the laptops are separate processes, each judged by its own
+    answer, and the bench's answer to restore afterwards says that none of them tripped it. One
+    bench start and one 8 s wait serve both tests (they were two identical bench runs).
+    Returns (results, restore answer, listening sockets, the laptops of each test)."""
+    domain, other = Domain(), Domain()
+    try:
+        with _netns_pair("s") as (a, b, _va, _vb):
+            invisible = _other_laptops(domain, other, a, b)
+            static = _static_peer_laptop(domain, a)
+            results, after, sockets = _laptops_try_to_fail(domain, b, {**invisible, **static})
+    finally:
+        other.release()
+        domain.release()
+    return results, after, sockets, {"invisible": set(invisible), "static": set(static)}
+
+
+def test_a_localhost_bench_is_invisible_from_another_machine_and_another_domain(closed_bench_attempts):
+    results, (rc, out), sockets, laptops = closed_bench_attempts
+    assert laptops["invisible"] <= set(results)
+    for what in laptops["invisible"]:
+        code, text = results[what]
+        assert code == 2 and "service /amb/fail not available" in text, f"{what}: {text}"
+    assert rc == 0 and "already levitated (power on" in out, f"nobody tripped the bench: {out}"
+    _only_loopback(sockets)
+
+
+def test_a_laptop_naming_the_bench_in_static_peers_cannot_trip_it(closed_bench_attempts):
+    results, (rc, out), sockets, laptops = closed_bench_attempts
+    assert laptops["static"] <= set(results)
+    for what in laptops["static"]:
+        code, text = results[what]
         assert code == 2 and "service /amb/fail not available" in text, f"{what}: {text}"
     assert rc == 0 and "already levitated (power on" in out, f"nobody tripped the bench: {out}"
     _only_loopback(sockets)
