@@ -23,6 +23,12 @@ from _graph import STARTUP_S, Domain, Observer
 # cut at 37 ms came without the wait, tried), so
 # a cut at the first chance would come before the recorder holds its window
 PRE, POST = 0.15, 0.03
+# s of sim time the bag stays open past its window for late topics (daq_node's default 0.1 s is for
+# a power_cut that comes ~45 ms late after a controller timeout, docs/FAULTS.md). This cut is asked
+# by amb-bench fail in the running loop: its event reaches a subscriber with the truth batch of its
+# sample (0.3-1.2 ms ahead, measured in tests/faults/test_soak.py). 20 ms = 20 batches; a straggler
+# later than that would show as a missing sample below: the checks get stricter, not looser.
+SLACK = 0.02
 
 
 class _Watch:
@@ -76,7 +82,7 @@ def lockstep_drop(tmp_path_factory):
     # sim_node holds sample 0 until daq_node reads truth/loop (startup_recorders, set by Bench with
     # daq_node) and its handshake until the controller and this observer read sensor_voltage
     sets = {"daq_node.bag_dir": str(tmp_path), "daq_node.pre_trigger_s": PRE, "daq_node.post_trigger_s": POST,
-            "sim_node.startup_subscribers": 2}
+            "daq_node.arrival_slack_s": SLACK, "sim_node.startup_subscribers": 2}
     rig = Bench(sets=sets, nodes=("sim_node", "daq_node"), env=domain.env(), out=False)
     ctrl = Bench(nodes=("controller_node",), env=domain.env(), out=False)
     try:

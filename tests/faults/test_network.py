@@ -109,8 +109,10 @@ def _wait_bag(root: Path, timeout):
 def test_controller_in_one_namespace_plant_and_daq_in_the_other(netns_pair, domain, tmp_path):
     a, b, va, vb = netns_pair
     env = _subnet(domain)
+    # arrival_slack_s 0.02 (default 0.1): the cut is asked by /amb/fail, its event comes with the data
+    # (tests/faults/test_soak.py, SLACK), and the test only asks for the bag and what it holds
     rig = NetnsBench(b, sets={"daq_node.bag_dir": str(tmp_path), "daq_node.pre_trigger_s": 0.005,
-                              "daq_node.post_trigger_s": 0.02},
+                              "daq_node.post_trigger_s": 0.02, "daq_node.arrival_slack_s": 0.02},
                      nodes=("sim_node", "daq_node"), env=env, out=False)
     ctl = NetnsBench(a, nodes=("controller_node",), env=env, out=False)
     try:

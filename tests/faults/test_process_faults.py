@@ -21,6 +21,12 @@ from _faults import (CONTROLLER_STATUS, STARTUP_S, RecordingWatch, amb_bench, ch
 
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
 DAQ = {"daq_node.pre_trigger_s": 0.005, "daq_node.post_trigger_s": 0.02}
+# For bags of cuts asked by /amb/fail in a running loop: the bag stays open arrival_slack_s past its
+# window (default 0.1 s sim, ~5 s wall here, for a power_cut that comes ~45 ms late after a
+# controller timeout: the first test keeps it). A fail-triggered cut's event reaches a subscriber
+# with the truth batch of its sample (0.3-1.2 ms ahead of it, measured over the soak's 10 cycles),
+# so 20 ms (20 truth batches) keeps ample room; these tests only ask for the bag and its events.
+FAIL_DAQ = {**DAQ, "daq_node.arrival_slack_s": 0.02}
 RATE = 1e5                          # Hz, the bench's control sample rate (config/bench.yaml via paper.yaml)
 
 
@@ -118,7 +124,7 @@ def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controll
 def test_killed_plant_the_others_wait_and_report_and_a_new_plant_session_works(tmp_path, domain, observer,
                                                                               benches):
     rec = RecordingWatch(observer)
-    b = start(domain, {"controller_node.fail_timeout_s": 3.0, "daq_node.bag_dir": str(tmp_path), **DAQ},
+    b = start(domain, {"controller_node.fail_timeout_s": 3.0, "daq_node.bag_dir": str(tmp_path), **FAIL_DAQ},
               nodes=("sim_node", "controller_node", "daq_node"))
     benches.append(b)
     ok, message = observer.trigger("restore")
@@ -166,8 +172,7 @@ def test_killed_plant_the_others_wait_and_report_and_a_new_plant_session_works(t
 
 
 def test_amb_bench_names_a_killed_plant_stops_the_others_and_comes_up_again(tmp_path, domain, observer):
-    sets = ["--set", f"daq_node.bag_dir={tmp_path}", "--set", "daq_node.post_trigger_s=0.02",
-            "--set", "daq_node.pre_trigger_s=0.005"]
+    sets = ["--set", f"daq_node.bag_dir={tmp_path}"] + [a for k, v in FAIL_DAQ.items() for a in ("--set", f"{k}={v}")]
     up = amb_bench(domain, "up", *sets, start_new_session=True)
     again = None
     try:
