@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
@@ -32,11 +33,22 @@ def read_rows(out_dir: Path) -> list[dict]:
     return pq.read_table(out_dir / "results.parquet").to_pylist()
 
 
+#: the drop of SMALL whose full record the reference run also writes (`amb-drop --save`)
+HISTORY_DROP = (0.05, "ddcb", 2)
+
+
 @pytest.fixture(scope="session")
-def reference(tmp_path_factory):
+def reference_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("amb_drop_reference")
+
+
+@pytest.fixture(scope="session")
+def reference(reference_dir):
     """{(mu_dynamic, cb, seed): amb-drop --json summary} for the drops of SMALL, two processes at
-    a time (the machine has two cores)."""
-    d = tmp_path_factory.mktemp("amb_drop_reference")
+    a time (the machine has two cores). The run of HISTORY_DROP also writes its full record with
+    --save (which leaves the JSON as it is, wall_s apart: checked when this was introduced), so the
+    history test compares with it instead of running the same drop once more."""
+    d = reference_dir
     jobs = [(mu, cb, seed) for mu in SMALL["grid"]["contact.mu_dynamic"] for cb in SMALL["catcher"]
             for seed in SMALL["seeds"]]
     out = {}
@@ -46,6 +58,8 @@ def reference(tmp_path_factory):
             path = d / f"{mu}_{cb}_{seed}.json"
             cmd = [str(BIN / "amb-drop"), "--cb", cb, "--seed", str(seed), "--after-drop", "0.05",
                    "--set", f"contact.mu_dynamic={mu}", "--json", str(path), "--quiet"]
+            if (mu, cb, seed) == HISTORY_DROP:
+                cmd += ["--save", str(d / "history.npz")]
             procs.append(((mu, cb, seed), path, subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
                                                                  stderr=subprocess.PIPE, text=True)))
         for key, path, p in procs:
@@ -53,6 +67,12 @@ def reference(tmp_path_factory):
             assert p.returncode == 0, err
             out[key] = json.loads(path.read_text())
     return out
+
+
+@pytest.fixture(scope="session")
+def reference_history(reference, reference_dir):
+    """The full record `amb-drop --save` wrote for HISTORY_DROP (npz, as amb-drop writes it)."""
+    return np.load(reference_dir / "history.npz", allow_pickle=True)
 
 
 def assert_rows_match_reference(rows, reference):

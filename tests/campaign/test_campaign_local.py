@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from amb_plant.campaign.store import ResultStore
-from conftest import SMALL, assert_rows_match_reference, read_rows, run_cmd, write_spec
+from conftest import HISTORY_DROP, SMALL, assert_rows_match_reference, read_rows, run_cmd, write_spec
 
 
 @pytest.fixture(scope="module")
@@ -54,20 +54,19 @@ def test_rerun_recomputes_nothing(local_run):
     assert (out / "results.parquet").stat().st_mtime_ns == mtime
 
 
-def test_histories_are_the_drops_full_records(local_run, tmp_path):
+def test_histories_are_the_drops_full_records(local_run, reference_history):
     """--save-histories: one npz per drop, readable without pickle; for a fixed-length drop it
-    holds every output row, the record `amb-drop --save` writes for the same drop."""
+    holds every output row, the record `amb-drop --save` writes for the same drop (written by
+    the reference run of that drop, conftest.HISTORY_DROP)."""
     _, out, _ = local_run
     rows = read_rows(out)
-    row = next(r for r in rows if r["cb"] == "ddcb" and r["seed"] == 2 and r["contact.mu_dynamic"] == 0.05)
+    mu, cb, seed = HISTORY_DROP
+    row = next(r for r in rows if r["cb"] == cb and r["seed"] == seed and r["contact.mu_dynamic"] == mu)
     h = np.load(out / "histories" / f"{row['task_key']}.npz", allow_pickle=False)
     assert len(list((out / "histories").glob("*.npz"))) == 8
     assert h["truth"].shape == (row["history_rows"], len(h["columns"]))
     assert set(h["whirl_class"]) <= {"free", "bouncing", "rolling contact", "forward whirl", "backward whirl"}
-    run = run_cmd(["amb-drop", "--cb", "ddcb", "--seed", 2, "--after-drop", 0.05, "--set", "contact.mu_dynamic=0.05",
-                   "--save", tmp_path / "ref.npz", "--quiet"])
-    assert run.returncode == 0, run.stderr
-    ref = np.load(tmp_path / "ref.npz", allow_pickle=True)
+    ref = reference_history
     assert list(h["columns"]) == list(ref["columns"])
     np.testing.assert_array_equal(h["truth"], ref["truth"])
     assert float(h["t_cut"]) == float(ref["t_cut"])
