@@ -168,16 +168,17 @@ def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_pat
 
 def test_unreachable_scheduler_is_a_clear_error_not_a_hang(tmp_path):
     """A port nobody listens on (127.0.0.1): exit 3 with one line naming the address and the
-    timeout, within the timeout plus start-up."""
+    timeout, within the timeout plus start-up. (A 1 s timeout: the refusal comes from the closed
+    port at once and the driver retries until the timeout, so its value only sets the wait.)"""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     spec = write_spec(tmp_path / "s.yaml", {"catcher": "sdcb", "seeds": [1], "after_drop_s": 0.05})
     t0 = time.monotonic()
     run = run_cmd(["amb-campaign", "run", spec, "--out", tmp_path / "out", "--scheduler", f"tcp://127.0.0.1:{port}",
-                   "--connect-timeout", 3], timeout=120)
+                   "--connect-timeout", 1], timeout=120)
     elapsed = time.monotonic() - t0
     assert run.returncode == 3, run.stderr
     last = run.stderr.strip().splitlines()[-1]
-    assert last.startswith(f"amb-campaign: cannot reach the dask scheduler at tcp://127.0.0.1:{port} within 3 s")
+    assert last.startswith(f"amb-campaign: cannot reach the dask scheduler at tcp://127.0.0.1:{port} within 1 s")
     assert elapsed < 60
