@@ -37,7 +37,11 @@ def _sim_values(observer):
 
 def test_levitate_fail_drop_restore(params, observer, start_bench):
     loop = _loop_rows(observer)
-    b = start_bench()
+    # sim_node holds sample 0 until this observer reads truth/loop (as amb-bench makes it wait for
+    # daq_node): the window checks below need the rows from the start. Without it the observer
+    # could match after t = 0.04 s and see no row of [0.02, 0.04) (it failed so twice in full runs
+    # of `make test`, passing alone)
+    b = start_bench({"sim_node.startup_recorders": 1})
     clearance = params.radial_clearance
     ts = 1.0 / params.controller.sample_rate
 
