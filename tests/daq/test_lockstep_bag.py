@@ -105,6 +105,9 @@ def lockstep_drop(tmp_path_factory):
         state = watch.closed()[0]
         last = math.floor(round((t_cut + POST) * 1e5, 6))
         obs.wait_for(lambda: watch.loop and watch.loop[-1][-1, 1] >= last, 30, "the window's last loop batch")
+        # and this test's own per-sample reader past it too: it runs behind under load (one callback per
+        # sample), and the bag, which closes SLACK after the window, no longer gives it seconds to catch up
+        obs.wait_for(lambda: obs.sensor and obs.sensor[-1][0] >= last, 60, "the test's sensor reader past the window")
         with obs.lock:
             loop, sensor = list(watch.loop), list(obs.sensor)
     finally:
