@@ -135,9 +135,13 @@ def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, 
 def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_path, how):
     """Ctrl-C (SIGINT: exit 130, compacts) or a crash (SIGKILL: nothing cleaned up) once the
     first drop is on disk: every finished drop is a whole row, and the same command then runs
-    only the others; one row per drop in the end."""
+    only the others; one row per drop in the end. Eight drops on two workers: when the first is
+    written at least six are still to run (~1 s each), so the signal, sent within 20 ms, lands
+    while the campaign runs (with five, a loaded machine once let it finish first: the claim was
+    then skipped, not checked)."""
     address, client = cluster
-    spec = write_spec(tmp_path / "c.yaml", {"catcher": "sdcb", "seeds": [10, 11, 12, 13, 14], "after_drop_s": 0.05})
+    seeds = list(range(10, 18))
+    spec = write_spec(tmp_path / "c.yaml", {"catcher": "sdcb", "seeds": seeds, "after_drop_s": 0.05})
     out = tmp_path / "out"
     cmd = [str(BIN / "amb-campaign"), "run", str(spec), "--out", str(out), "--scheduler", address, "--quiet"]
     driver = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
@@ -148,22 +152,21 @@ def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_pat
         time.sleep(0.02)
     driver.send_signal(signal.SIGINT if how == "ctrl-c" else signal.SIGKILL)
     _, err = driver.communicate(timeout=120)
-    if driver.returncode == 0:
-        pytest.skip("the campaign finished before the signal landed")
+    assert driver.returncode != 0, "the campaign finished before the signal landed: nothing was interrupted"
     if how == "ctrl-c":
         assert driver.returncode == 130, err
         assert "Run the same command again to go on." in err
     status = run_cmd(["amb-campaign", "status", out])
     done = int(status.stdout.split("done:")[1].split()[0])
-    assert 1 <= done < 5, status.stdout
+    assert 1 <= done < len(seeds), status.stdout
     if how == "crash":
         assert "no driver running" in status.stdout
     run = run_cmd(["amb-campaign", "run", spec, "--out", out, "--scheduler", address, "--quiet"])
     assert run.returncode == 0, run.stderr
-    assert f"{done} done, {5 - done} to run" in run.stderr
+    assert f"{done} done, {len(seeds) - done} to run" in run.stderr
     rows = read_rows(out)
-    assert sorted(r["seed"] for r in rows) == [10, 11, 12, 13, 14]
-    assert len({r["task_key"] for r in rows}) == 5
+    assert sorted(r["seed"] for r in rows) == seeds
+    assert len({r["task_key"] for r in rows}) == len(seeds)
 
 
 def test_unreachable_scheduler_is_a_clear_error_not_a_hang(tmp_path):
