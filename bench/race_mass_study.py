@@ -73,7 +73,7 @@ from amb_plant.model import layout as L
 from amb_plant.model.plant import state_scales
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_physics import state_at_cut  # noqa: E402  (sibling benchmark scripts)
+from bench_physics import _pin_one_core, state_at_cut  # noqa: E402  (sibling benchmark scripts)
 from step_analysis import stability_function, stability_radius, state_names  # noqa: E402
 from work_precision import drop_metrics, from_cut  # noqa: E402
 
@@ -258,10 +258,7 @@ def main(argv=None):
     ap.add_argument("--figure", default=str(ROOT / "docs" / "race_mass_study.png"))
     ap.add_argument("--json", default=str(ROOT / "docs" / "race_mass_study.json"))
     args = ap.parse_args(argv)
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    _pin_one_core()
     seeds = SEEDS[:1] if args.quick else SEEDS
     scales = (SCALES[0], SCALES[-1]) if args.quick else SCALES
     duration = args.duration or (0.05 if args.quick else DROP_S)
@@ -364,7 +361,8 @@ def main(argv=None):
                              accepted=float(np.median([r["accepted"] for r in rr])),
                              rejected=float(np.median([r["rejected"] for r in rr])), wall=wall,
                              sim_per_wall=duration / wall))
-        label = {1: "every step", default_age: f"{default_age} steps (default)"}.get(age, "until a rejection / new call")
+        label = {1: "1 step (rebuilt every step)", default_age: f"{default_age} steps (default)"}.get(
+            age, "until a rejection / new call")
         print(f"  W kept {label:28s}: {age_rows[-1]['rhs']:9.0f} rhs evals, {per_step:.2f} per accepted step "
               f"(4 of them the stages and f(y1)), {age_rows[-1]['rejected']:6.0f} rejected, {wall:6.2f} s wall, "
               f"{duration / wall:.2f} sim s/wall s")
