@@ -135,12 +135,13 @@ def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, 
 def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_path, how):
     """Ctrl-C (SIGINT: exit 130, compacts) or a crash (SIGKILL: nothing cleaned up) once the
     first drop is on disk: every finished drop is a whole row, and the same command then runs
-    only the others; one row per drop in the end. Eight drops on two workers: when the first is
-    written at least six are still to run (~1 s each), so the signal, sent within 20 ms, lands
-    while the campaign runs (with five, a loaded machine once let it finish first: the claim was
-    then skipped, not checked)."""
+    only the others; one row per drop in the end. Forty short drops on two workers (~0.1 s each
+    once compiled): when the first is written, ~2 s of work is left, so the signal, sent within
+    20 ms, lands while the campaign runs. With five (and then eight), the first results of a cold
+    worker came in a burst after its numba compile and the campaign finished before the signal:
+    the claim was then skipped (later: failed), not checked."""
     address, client = cluster
-    seeds = list(range(10, 18))
+    seeds = list(range(10, 50))
     spec = write_spec(tmp_path / "c.yaml", {"catcher": "sdcb", "seeds": seeds, "after_drop_s": 0.05})
     out = tmp_path / "out"
     cmd = [str(BIN / "amb-campaign"), "run", str(spec), "--out", str(out), "--scheduler", address, "--quiet"]
