@@ -145,7 +145,10 @@ def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_pat
     spec = write_spec(tmp_path / "c.yaml", {"catcher": "sdcb", "seeds": seeds, "after_drop_s": 0.05})
     out = tmp_path / "out"
     cmd = [str(BIN / "amb-campaign"), "run", str(spec), "--out", str(out), "--scheduler", address, "--quiet"]
-    driver = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    # the driver starts with SIGINT ignored, as a background job of a script (or a CI runner) does:
+    # Ctrl-C must still interrupt it (it failed so in a clean-clone run started with nohup ... &)
+    driver = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     deadline = time.monotonic() + 300
     while not list(out.glob("parts/drop-*.parquet")):
         assert driver.poll() is None, driver.stderr.read()

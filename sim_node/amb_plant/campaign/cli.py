@@ -105,7 +105,11 @@ def cmd_run(args) -> int:
     except (StoreBusy, OSError) as exc:
         _say(str(exc))
         return 2
+    # Ctrl-C and SIGTERM alike: KeyboardInterrupt -> exit 130 with everything finished saved. SIGINT
+    # explicitly too: a process whose parent ignores SIGINT (started in the background by a script,
+    # nohup, some CI runners) inherits the ignore and would never see Python's default handler
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     try:
         store.compact()
         done = store.finished_keys()
