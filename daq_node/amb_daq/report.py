@@ -267,7 +267,7 @@ ROWS = [
     ("orbit_angular_range_deg", "orbit angular range in contact 0-0.2 s (deg)", "sim"),
     ("inner_race_spin_up_s", "inner-race spin-up t_bi (s)", "sim"),
     ("intermediate_race_spin_up_s", "intermediate-race spin-up t_bo (s)", "sim"),
-    ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, last 0.1 s", "sim"),
+    ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, steady (fitted approach)", "sim"),
     ("rub_heat_0_2s_J", "rub heat at 0.2 s (J)", "sim"),
     ("bearing_heat_0_2s_J", "bearing heat at 0.2 s (J)", "sim"),
     ("max_temperature_rise_K", "max inner-race temperature rise (K)", "sim"),
@@ -351,7 +351,9 @@ def summary_markdown(results, pair) -> str:
             lines.append(f"| {label} | {src} | {vals} | {paper} |")
     lines += ["", "t_bi: the first time from which R_b w_bi stays within "
               f"{M.SPINUP_BAND:.0%} of R_r w for {M.SPINUP_HOLD_S * 1e3:g} ms, both averaged over the stripe "
-              "sensors' window (the truth's speeds averaged the same way). Heat at 0.2 s: E(t_cut + 0.2 s) - "
+              "sensors' window (the truth's speeds averaged the same way). t_bo and the speed ratio: the "
+              "approach q_inf (1 - exp(-(t - t0)/tau)) fitted to w_bo/w_bi from 0.05 s after the cut; t_bo = "
+              "t0 + tau ln 20 (95 % of q_inf), ratio = q_inf. Heat at 0.2 s: E(t_cut + 0.2 s) - "
               "E(t_cut).", "", "Figures: " + ", ".join(f"[{f}]({f})" for f in FIGURES), ""]
     return "\n".join(lines)
 
