@@ -19,6 +19,8 @@ import numpy as np
 from amb_plant import load_parameters
 from amb_plant.scenario import levitate, prepare_levitated
 
+from bench_physics import _pin_one_core  # sibling benchmark script (bench/ is the script's directory)
+
 SEEDS = (1, 2, 3)
 
 
@@ -37,10 +39,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=0.1, help="levitated sim seconds per run (0.1)")
     args = ap.parse_args(argv)
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    _pin_one_core()
     params = load_parameters()
     print(f"== bench_levitation: embedded loop, levitated DDCB, {args.duration} s per run, "
           f"load average {os.getloadavg()[0]:.1f} ==")

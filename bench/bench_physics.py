@@ -38,16 +38,11 @@ def _pin_one_core():
 def state_at_cut(catcher="ddcb", seed=1):
     """A plant levitated at 200 Hz and cut at the lowest orbit point (as amb-drop does)."""
     from amb_plant import load_parameters
-    from amb_plant.scenario import levitate, prepare_levitated
+    from amb_plant.scenario import cut_at_lowest_point, levitate, prepare_levitated
     params = load_parameters()
     plant, ctrl = prepare_levitated(params, catcher, seed)
     levitate(plant, ctrl, params.simulation.levitation)
-    ctrl.relay.request_cut()
-    while ctrl.relay.state != "cut":
-        ctrl.step(plant)
-        if ctrl.relay.state == "cut":
-            break
-        plant.advance(plant.t + ctrl.sample_time)
+    cut_at_lowest_point(plant, ctrl)
     return params, plant
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -35,7 +34,9 @@ from amb_plant.integrate.jacobian import fd_jacobian
 from amb_plant.integrate.tableaus import method_id, tableau
 from amb_plant.model import layout as L
 from amb_plant.model.plant import state_scales
-from amb_plant.scenario import levitate, prepare_levitated
+from amb_plant.scenario import cut_at_lowest_point, levitate, prepare_levitated
+
+from bench_physics import _pin_one_core  # sibling benchmark script (bench/ is the script's directory)
 
 SEEDS = (1, 2, 3)
 RTOLS = (1e-5, 1e-6, 1e-7)
@@ -101,12 +102,7 @@ def drop_with_trace(params, seed, rtol, duration, method):
     """Levitate, cut at the lowest point, integrate ``duration`` s with the step trace on."""
     plant, ctrl = prepare_levitated(params, "ddcb", seed, rtol, method)
     levitate(plant, ctrl, params.simulation.levitation)
-    ctrl.relay.request_cut()
-    while ctrl.relay.state != "cut":
-        ctrl.step(plant)
-        if ctrl.relay.state == "cut":
-            break
-        plant.advance(plant.t + ctrl.sample_time)
+    cut_at_lowest_point(plant, ctrl)
     n_events = len(plant.events)
     plant.trace = np.zeros((int(duration * 1.2e6) + 1000, S.TRACE_WIDTH))
     plant.stats[S.STAT_TRACE] = 0
@@ -123,7 +119,7 @@ def drop_with_trace(params, seed, rtol, duration, method):
 
 def classify(run):
     """Phase index (into PHASES) of every trace row."""
-    tr, t_cut = run["trace"], run["t_cut"]
+    tr = run["trace"]
     t = tr[:, S.TRACE_T]
     phase = np.zeros(len(t), dtype=int)
     impact = np.zeros(len(t), dtype=bool)
@@ -232,10 +228,7 @@ def main(argv=None):
     ap.add_argument("--figure", default=str(ROOT / "docs" / "step_analysis.png"))
     ap.add_argument("--json", default=None, help="write the numbers to this file")
     args = ap.parse_args(argv)
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    _pin_one_core()
     params = load_parameters()
     method = (args.method or params.simulation.method).upper()
     duration = 0.1 if args.quick else 0.5

@@ -37,12 +37,11 @@ import numpy as np
 from amb_plant import Plant, Recorder, load_parameters
 from amb_plant.integrate import stepper as S
 from amb_plant.metrics import drop_summary
-from amb_plant.model import layout as L
 from amb_plant.model.plant import state_scales
 from amb_plant.truth import truth_rows
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_physics import scipy_drive, state_at_cut  # noqa: E402  (sibling benchmark script)
+from bench_physics import _pin_one_core, scipy_drive, state_at_cut  # noqa: E402  (sibling benchmark script)
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (1, 2, 3)
@@ -143,10 +142,7 @@ def main(argv=None):
     ap.add_argument("--figure", default=str(ROOT / "docs" / "work_precision.png"))
     ap.add_argument("--json", default=str(ROOT / "docs" / "work_precision.json"))
     args = ap.parse_args(argv)
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    _pin_one_core()
     seeds = SEEDS[:1] if args.quick else SEEDS
     drop_s = 0.1 if args.quick else DROP_S
     rtols = {m: (r[:2] if args.quick else r) for m, r in RTOLS.items()}
