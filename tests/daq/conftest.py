@@ -7,12 +7,13 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
+
+from _graph import DAQ_DOMAINS, Domain  # noqa: E402  (tests/ros, put on the path by tests/conftest.py)
 
 
 @pytest.fixture(scope="session")
@@ -41,8 +42,11 @@ def instruments():
 
 @pytest.fixture()
 def ros_domain():
-    """A private ROS domain per test (other test processes on this machine stay apart)."""
-    return 1 + (os.getpid() * 7 + int(time.monotonic() * 1000)) % 100
+    """A private ROS domain per test, 1-100, held with the file lock of tests/ros/_graph.py until
+    the test ends (the other xdist worker and other test runs on this machine stay apart)."""
+    d = Domain(DAQ_DOMAINS)
+    yield d.id
+    d.release()
 
 
 def node_env(domain):

@@ -1,7 +1,8 @@
 """Test-side helpers: a private ROS domain, the bench's nodes as processes, and an observer node.
 
 Domains 215-232 (the other high range ROS documents as safe on Linux) are handed out with a
-file lock, so parallel test runs of this suite never share one; the DAQ tests use 1-100.
+file lock, so parallel test runs of this suite (and the two xdist workers of `make test`) never
+share one; the DAQ tests draw theirs from 1-100 (DAQ_DOMAINS) through the same locks.
 """
 from __future__ import annotations
 
@@ -18,17 +19,19 @@ import numpy as np
 
 LOCK_DIR = Path("/tmp/amb_bench_ros_domains")
 DOMAINS = range(215, 233)
+DAQ_DOMAINS = range(1, 101)
 
 # generous wall-clock limits: the first numba load, a loaded 2-core machine
 STARTUP_S = 180.0
 
 
 class Domain:
-    """A ROS_DOMAIN_ID held exclusively (flock) until :meth:`release`."""
+    """A ROS_DOMAIN_ID of ``ids`` held exclusively (flock on LOCK_DIR/<id>.lock) until :meth:`release`."""
 
-    def __init__(self):
+    def __init__(self, ids=DOMAINS):
         LOCK_DIR.mkdir(exist_ok=True)
-        ids = list(DOMAINS)
+        pool = ids
+        ids = list(pool)
         random.shuffle(ids)
         deadline = time.monotonic() + 600
         while True:
@@ -42,7 +45,7 @@ class Domain:
                 self.id, self._f = i, f
                 return
             if time.monotonic() > deadline:
-                raise RuntimeError("no free ROS domain in 215-232")
+                raise RuntimeError(f"no free ROS domain in {pool.start}-{pool.stop - 1}")
             time.sleep(0.5)
 
     def env(self) -> dict:
