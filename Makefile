@@ -26,12 +26,14 @@ $(STAMP): requirements.txt constraints.txt amb_common/setup.py sim_node/setup.py
 	$(BIN)/python -m pip install --quiet --upgrade pip==26.3
 	$(BIN)/python -m pip install --quiet -r requirements.txt -c constraints.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e amb_common -e controller_node -e sim_node -e daq_node
+	@echo "setup: compiling the plant model into numba's cache (once; the demo, the nodes and the tests load it)"
+	$(BIN)/python -c "from amb_plant.campaign.engine import warm_up; warm_up()"
 	@rm -f $(VENV)/.installed-*
 	@touch $@
 	@echo "setup: $(VENV) ready"
 
 test: setup
-	$(BIN)/python -m pytest -q -rs -n 2 --dist loadgroup tests
+	$(BIN)/python -m pytest -q -rs -n 2 --dist loadscope tests
 
 demo: setup
 	$(BIN)/amb-bench demo

@@ -1,6 +1,7 @@
 """Shared fixtures and the run's machinery. Tests run from the repo root with the packages
 installed by `make setup`; `make test` runs them on two pytest-xdist workers (``-n 2 --dist
-loadgroup``).
+loadscope``: a module's tests stay on one worker, so a module fixture - the soak's ten cycles, a
+dask cluster, a bench - is built once, not once per worker).
 
 What two workers (or two runs) must not share is kept apart here and in the suites' helpers:
 ROS domains are file-locked (tests/ros/_graph.py: 215-232 for the DDS suites, 1-100 for the DAQ

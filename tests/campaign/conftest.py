@@ -10,6 +10,8 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from _run_once import shared_dir
+
 BIN = Path(sys.executable).parent
 
 #: 2 grid values x 2 seeds x 2 catchers, 0.05 s after the drop (issue 10, "How it is checked")
@@ -37,36 +39,46 @@ def read_rows(out_dir: Path) -> list[dict]:
 HISTORY_DROP = (0.05, "ddcb", 2)
 
 
+def _reference_file(key) -> str:
+    mu, cb, seed = key
+    return f"{mu}_{cb}_{seed}.json"
+
+
+#: the drops of SMALL, (mu_dynamic, cb, seed)
+REFERENCE_DROPS = [(mu, cb, seed) for mu in SMALL["grid"]["contact.mu_dynamic"] for cb in SMALL["catcher"]
+                   for seed in SMALL["seeds"]]
+
+
+def _run_reference_drops(d: Path) -> None:
+    """`amb-drop --json` for each drop of SMALL into ``d``, two processes at a time (the machine
+    has two cores). The run of HISTORY_DROP also writes its full record with --save (which leaves
+    the JSON as it is, wall_s apart: checked when this was introduced), so the history test
+    compares with it instead of running the same drop once more."""
+    jobs = REFERENCE_DROPS
+    for i in range(0, len(jobs), 2):
+        procs = []
+        for key in jobs[i:i + 2]:
+            mu, cb, seed = key
+            cmd = [str(BIN / "amb-drop"), "--cb", cb, "--seed", str(seed), "--after-drop", "0.05",
+                   "--set", f"contact.mu_dynamic={mu}", "--json", str(d / _reference_file(key)), "--quiet"]
+            if key == HISTORY_DROP:
+                cmd += ["--save", str(d / "history.npz")]
+            procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+        for p in procs:
+            _, err = p.communicate(timeout=600)
+            assert p.returncode == 0, err
+
+
 @pytest.fixture(scope="session")
 def reference_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("amb_drop_reference")
+    """The reference drops' files, made once per run (tests/_run_once.py: the workers share them)."""
+    return shared_dir(tmp_path_factory, "amb_drop_reference", _run_reference_drops)
 
 
 @pytest.fixture(scope="session")
 def reference(reference_dir):
-    """{(mu_dynamic, cb, seed): amb-drop --json summary} for the drops of SMALL, two processes at
-    a time (the machine has two cores). The run of HISTORY_DROP also writes its full record with
-    --save (which leaves the JSON as it is, wall_s apart: checked when this was introduced), so the
-    history test compares with it instead of running the same drop once more."""
-    d = reference_dir
-    jobs = [(mu, cb, seed) for mu in SMALL["grid"]["contact.mu_dynamic"] for cb in SMALL["catcher"]
-            for seed in SMALL["seeds"]]
-    out = {}
-    for i in range(0, len(jobs), 2):
-        procs = []
-        for mu, cb, seed in jobs[i:i + 2]:
-            path = d / f"{mu}_{cb}_{seed}.json"
-            cmd = [str(BIN / "amb-drop"), "--cb", cb, "--seed", str(seed), "--after-drop", "0.05",
-                   "--set", f"contact.mu_dynamic={mu}", "--json", str(path), "--quiet"]
-            if (mu, cb, seed) == HISTORY_DROP:
-                cmd += ["--save", str(d / "history.npz")]
-            procs.append(((mu, cb, seed), path, subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
-                                                                 stderr=subprocess.PIPE, text=True)))
-        for key, path, p in procs:
-            _, err = p.communicate(timeout=600)
-            assert p.returncode == 0, err
-            out[key] = json.loads(path.read_text())
-    return out
+    """{(mu_dynamic, cb, seed): amb-drop --json summary} for the drops of SMALL."""
+    return {key: json.loads((reference_dir / _reference_file(key)).read_text()) for key in REFERENCE_DROPS}
 
 
 @pytest.fixture(scope="session")

@@ -107,16 +107,12 @@ def test_killed_controller_is_power_loss_the_drop_is_recorded_and_a_new_controll
     observer.wait_for(lambda: "controller_recovered" in [e["kind"] for e in _events(observer, n)], STARTUP_S,
                       "sim_node to take the new controller's commands")
     # the killed controller's restore server stays in the graph until its DDS lease expires: a
-    # request sent while the client is matched only with that one is never answered, so ask again
-    # (as an operator would) until the new server answers
-    for attempt in range(8):
-        try:
-            ok, message = observer.trigger("restore", timeout=15.0)
-            break
-        except AssertionError as exc:
-            assert "did not answer" in str(exc), exc
-    else:
-        raise AssertionError("restore never answered after the controller restart")
+    # request sent while the client is matched with that one may never be answered, so ask once
+    # the graph holds the new server only (a wait on the graph, not a retry on a wall-clock
+    # timeout that a loaded machine's levitation could outlast)
+    observer.wait_for(lambda: observer.node.count_services("/amb/restore") == 1, STARTUP_S,
+                      "the killed controller's restore server to leave the graph")
+    ok, message = observer.trigger("restore")
     assert ok and "levitated" in message, message
     assert "restore" in [e["kind"] for e in _events(observer, n)], "power back on with the new controller"
 

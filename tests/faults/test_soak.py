@@ -41,6 +41,10 @@ SLOPE_MIB_PER_CYCLE = 1.0
 RATE = 1e5                          # Hz, the bench's control sample rate (config/bench.yaml via paper.yaml)
 SPREAD_MIB = 8.0
 
+# the memory figures and the recorder's windows are judged on a machine the other xdist worker
+# does not load at the same time (tests/_run_lock.py)
+pytestmark = pytest.mark.alone("resident memory per cycle and every sample in each bag's window")
+
 
 @pytest.fixture(scope="module")
 def soak(tmp_path_factory):

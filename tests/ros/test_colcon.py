@@ -22,10 +22,11 @@ def _colcon():
 
 
 @pytest.mark.skipif(_colcon() is None, reason="colcon is not installed")
-def test_colcon_build_then_test(tmp_path):
+def test_colcon_build_then_test(tmp_path, domain):
     colcon = _colcon()
     bases = ["--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install")]
-    env = {**os.environ, "ROS_DOMAIN_ID": "232", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    # the packages' own tests run on a domain of the locked pool (not one the other worker holds)
+    env = {**os.environ, **domain.env()}
     log = ["--log-base", str(tmp_path / "log")]
     listed = subprocess.run([colcon, *log, "list", "--names-only"], cwd=WS, capture_output=True, text=True, env=env)
     assert listed.returncode == 0, listed.stderr
