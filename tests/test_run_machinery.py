@@ -1,5 +1,6 @@
-"""The ``alone`` marker of tests/_run_lock.py: on two xdist workers (as `make test` runs), an alone
-test has no other test beside it. (The locked ROS domains: tests/daq/test_domains.py.)"""
+"""The machinery of `make test`'s two xdist workers: an ``alone`` test (tests/_run_lock.py) has no
+other test beside it; a session fixture's work shared with tests/_run_once.py is done once per
+run, not once per worker. (The locked ROS domains: tests/daq/test_domains.py.)"""
 from __future__ import annotations
 
 import os
@@ -63,3 +64,48 @@ def test_an_alone_test_runs_with_no_other_test_beside_it(tmp_path):
     a0, a1 = spans.pop("alone")
     beside = [n for n, (s0, s1) in spans.items() if s0 < a1 and a0 < s1]
     assert not beside, f"ran beside the alone test: {beside} ({spans}, alone {a0}..{a1})"
+
+
+# two modules (loadscope puts them on two workers), each with a test that needs the session
+# fixture; every call of its work appends a line to a file outside the run
+_ONCE_CONFTEST = '''
+import os
+import pytest
+from _run_once import shared_dir
+
+
+def _make(path):
+    with open(os.environ["AMB_TEST_TRACE"], "a") as f:
+        f.write(os.environ["PYTEST_XDIST_WORKER"] + "\\n")
+    (path / "result.txt").write_text("42")
+
+
+@pytest.fixture(scope="session")
+def result(tmp_path_factory):
+    return (shared_dir(tmp_path_factory, "result", _make) / "result.txt").read_text()
+'''
+_ONCE_TEST = '''
+import os
+
+
+def test_uses_the_result(result):
+    assert result == "42"
+    with open(os.environ["AMB_TEST_TRACE"] + ".users", "a") as f:
+        f.write(os.environ["PYTEST_XDIST_WORKER"] + "\\n")
+'''
+
+
+def test_a_shared_session_result_is_made_once_for_both_workers(tmp_path):
+    """Both workers' tests get the result; its work ran once."""
+    (tmp_path / "conftest.py").write_text(textwrap.dedent(_ONCE_CONFTEST))
+    for name in ("test_one.py", "test_two.py"):
+        (tmp_path / name).write_text(textwrap.dedent(_ONCE_TEST))
+    trace = tmp_path / "made.txt"
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "2", "--dist", "loadscope", "-p", "no:cacheprovider",
+                          "--basetemp", str(tmp_path / "run"), str(tmp_path / "test_one.py"), str(tmp_path / "test_two.py")],
+                         capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                         env={**os.environ, "AMB_TEST_TRACE": str(trace), "PYTHONPATH": str(HERE)})
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    users = Path(f"{trace}.users").read_text().split()
+    assert sorted(users) == ["gw0", "gw1"], f"one test per worker: {users}"
+    assert len(trace.read_text().split()) == 1, f"made by: {trace.read_text().split()}"
