@@ -3,7 +3,7 @@
     amb-bench up [--catcher sdcb] [--no-daq] [--set sim_node.seed=3] [--params FILE] [--foxglove [PORT]]
     amb-bench fail          # == ros2 service call /amb/fail std_srvs/srv/Trigger
     amb-bench restore       # == ros2 service call /amb/restore std_srvs/srv/Trigger
-    amb-bench demo          # DDCB then SDCB drop, two bags under bags/, then amb-analyze
+    amb-bench demo          # DDCB and SDCB drops side by side, two bags under bags/, then amb-analyze
     amb-bench qualify       # ISO 14839-3/-2 qualification of the running bench's controller (hil_qualify)
 
 ``up`` starts sim_node, controller_node and daq_node as separate processes in namespace ``amb``
@@ -23,7 +23,9 @@ from __future__ import annotations
 import argparse
 import ctypes
 import importlib.util
+import multiprocessing
 import os
+import queue
 import signal
 import subprocess
 import sys
@@ -442,6 +444,84 @@ def run_recorded_drop(catcher, args, log=print) -> str:
                   ", ".join(f"{n} exit {c}" for n, c in bad.items()), file=sys.stderr)
 
 
+#: highest ROS_DOMAIN_ID (Linux, default port mapping)
+MAX_DOMAIN_ID = 232
+
+
+def _domain_id(name: str, raw) -> int:
+    try:
+        value = int(raw)
+    except (TypeError, ValueError):
+        value = -1
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise ValueError(f"{name} = {raw!r} is refused: an integer 0-{MAX_DOMAIN_ID}")
+    return value
+
+
+def demo_domains(sdcb_domain=None, env=os.environ) -> dict[str, int]:
+    """{catcher: ROS_DOMAIN_ID} of the demo's two benches, run side by side: the DDCB bench on the
+    user's domain (ROS_DOMAIN_ID, default 0), the SDCB bench on ``sdcb_domain`` (--sdcb-domain;
+    default the next domain, the one below at MAX_DOMAIN_ID). Two benches cannot share a domain
+    (one namespace, one /clock). ValueError names a bad value."""
+    own = _domain_id("ROS_DOMAIN_ID", env.get("ROS_DOMAIN_ID") or "0")
+    if sdcb_domain is None:
+        return {"ddcb": own, "sdcb": own + 1 if own < MAX_DOMAIN_ID else own - 1}
+    other = _domain_id("--sdcb-domain", sdcb_domain)
+    if other == own:
+        raise ValueError(f"--sdcb-domain = {other} is refused: it must differ from ROS_DOMAIN_ID = {own} "
+                         f"(the DDCB bench's)")
+    return {"ddcb": own, "sdcb": other}
+
+
+def _demo_bench(catcher, args, domain: int, parent_pid: int, results) -> None:
+    """One demo bench in a process of its own (spawned): on ``domain``, dies with amb-bench;
+    refuses a bench already on the domain, then :func:`run_recorded_drop`. Puts (catcher, bag,
+    None) or (catcher, None, the exception) on ``results``."""
+    _die_with_parent(parent_pid)
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    try:
+        refuse_if_bench_running(f"amb-bench demo [{catcher}]", tuple(NODES))
+        results.put((catcher, run_recorded_drop(catcher, args), None))
+    except BaseException as exc:            # SystemExit with the message, Ctrl-C: the parent reports it
+        results.put((catcher, None, exc))
+
+
+def _side_by_side(args, domains: dict[str, int]) -> dict[str, str]:
+    """{catcher: bag} of the demo's benches run at once; the first failure stops the other bench
+    (SIGINT: it stops its nodes) and is raised."""
+    spawn = multiprocessing.get_context("spawn")
+    results = spawn.Queue()
+    procs = {c: spawn.Process(target=_demo_bench, args=(c, args, d, os.getpid(), results), name=f"demo-{c}")
+             for c, d in domains.items()}
+    for p in procs.values():
+        p.start()
+    bags, failure = {}, None
+    try:
+        while len(bags) < len(procs) and failure is None:
+            try:
+                catcher, bag, exc = results.get(timeout=1.0)
+            except queue.Empty:
+                dead = [c for c, p in procs.items() if c not in bags and p.exitcode is not None]
+                if dead and results.empty():
+                    failure = SystemExit(f"amb-bench demo: [{dead[0]}] bench process ended with exit code "
+                                         f"{procs[dead[0]].exitcode}")
+                continue
+            if exc is not None:
+                failure = exc
+            else:
+                bags[catcher] = bag
+    finally:
+        # a bench failed: stop the other one (a Ctrl-C reached both processes already)
+        for c, p in procs.items():
+            if failure is not None and p.is_alive() and c not in bags:
+                os.kill(p.pid, signal.SIGINT)
+        for p in procs.values():
+            p.join()
+    if failure is not None:
+        raise failure
+    return bags
+
+
 def cmd_demo(args) -> int:
     if not _module_available("daq_node.node"):
         print("amb-bench demo: daq_node is not installed: the demo needs the DAQ node to record the bags "
@@ -452,11 +532,24 @@ def cmd_demo(args) -> int:
         return 2
     # amb-analyze with this interpreter: no dependence on PATH (make demo runs .venv/bin/amb-bench)
     analyze = [sys.executable, "-m", "amb_daq.report"]
-    refuse_if_bench_running("amb-bench demo", tuple(NODES))
+    try:
+        domains = demo_domains(args.sdcb_domain)
+    except ValueError as exc:
+        print(f"amb-bench demo: {exc}", file=sys.stderr)
+        return 2
     Path(args.bags).mkdir(parents=True, exist_ok=True)
     bags = {}
-    for catcher in ("ddcb", "sdcb"):
-        bags[catcher] = run_recorded_drop(catcher, args)
+    if args.sequential:
+        refuse_if_bench_running("amb-bench demo", tuple(NODES))
+        for catcher in ("ddcb", "sdcb"):
+            bags[catcher] = run_recorded_drop(catcher, args)
+    else:
+        # the two drops side by side, each bench on its own domain in a process of its own (the
+        # lockstep loop waits on DDS round trips: two loops share two cores well); each bag is
+        # the one the sequential demo records (same seed, same lockstep samples)
+        print("amb-bench demo: DDCB and SDCB benches side by side on ROS_DOMAIN_ID " +
+              " and ".join(f"{domains[c]} ({c.upper()})" for c in ("ddcb", "sdcb")), flush=True)
+        bags = _side_by_side(args, domains)
     cmd = analyze + [bags["ddcb"], "--compare", bags["sdcb"]]
     print("amb-bench demo: " + " ".join(cmd), flush=True)
     rc = subprocess.call(cmd)
@@ -511,7 +604,8 @@ def main(argv=None) -> int:
         if name == "fail":
             p.add_argument("--no-recorder-wait", action="store_true",
                            help="cut without waiting for daq_node's pre-trigger window")
-    demo = sub.add_parser("demo", help="levitate, drop onto a DDCB then an SDCB, record two bags, analyse")
+    demo = sub.add_parser("demo", help="levitate, drop onto a DDCB and an SDCB (side by side), record two "
+                                       "bags, analyse")
     demo.add_argument("--bags", default="bags", help="bag directory (default bags/)")
     demo.add_argument("--after-drop", type=float, default=0.5, help="recorded sim seconds after the cut")
     demo.add_argument("--seed", type=int, default=0)
@@ -519,6 +613,11 @@ def main(argv=None) -> int:
     demo.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE")
     demo.add_argument("--timeout", type=float, default=1800.0, help="wall seconds allowed per step")
     demo.add_argument("--verbose", action="store_true", help="stream the nodes' logs")
+    demo.add_argument("--sequential", action="store_true",
+                      help="one bench after the other on ROS_DOMAIN_ID (default: side by side, the SDCB bench "
+                           "on --sdcb-domain)")
+    demo.add_argument("--sdcb-domain", metavar="ID", help="ROS_DOMAIN_ID of the SDCB bench when side by side "
+                      "(0-232, not ROS_DOMAIN_ID; default ROS_DOMAIN_ID + 1)")
     add_qualify_parser(sub)
     args = ap.parse_args(argv)
     # this process's own participant (fail, restore, the demo's client) follows the bench's rule
