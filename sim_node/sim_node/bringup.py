@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import importlib.util
+import math
 import os
 import signal
 import subprocess
@@ -442,7 +443,25 @@ def run_recorded_drop(catcher, args, log=print) -> str:
                   ", ".join(f"{n} exit {c}" for n, c in bad.items()), file=sys.stderr)
 
 
+#: daq_node.post_trigger_s's range: the demo's recording after the cut (0 there means "until stopped",
+#: which a demo that waits for the bag to close cannot use)
+AFTER_DROP_RANGE_S = (0.0, 3600.0)
+
+
+def check_after_drop(value: float) -> str | None:
+    """None if --after-drop ``value`` (sim s) is accepted, else the one-line reason."""
+    lo, hi = AFTER_DROP_RANGE_S
+    if not (math.isfinite(value) and lo < value <= hi):
+        return (f"amb-bench demo: --after-drop {value!r} is refused: accepted ({lo:g}, {hi:g}] s of sim time "
+                f"recorded after the cut")
+    return None
+
+
 def cmd_demo(args) -> int:
+    reason = check_after_drop(args.after_drop)
+    if reason:
+        print(reason, file=sys.stderr)
+        return 2
     if not _module_available("daq_node.node"):
         print("amb-bench demo: daq_node is not installed: the demo needs the DAQ node to record the bags "
               "(make setup installs it)", file=sys.stderr)

@@ -1,0 +1,25 @@
+"""amb-bench demo refuses an --after-drop it cannot honour with one line and exit code 2, before any
+work: no node started, no bag directory created (issue 19 item 5: 0 means "until stopped" for
+daq_node.post_trigger_s, so the demo waited for a bag that never closed)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("value", ["0", "nan", "3601"])
+def test_demo_refuses_an_after_drop_outside_its_range(tmp_path, domain, value):
+    bags = tmp_path / "bags"
+    env = {**os.environ, **domain.env()}
+    # a demo that took the value would start the bench: the timeout turns that into a failure
+    p = subprocess.run([sys.executable, "-m", "sim_node.bringup", "demo", "--after-drop", value, "--bags", str(bags)],
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"amb-bench demo: --after-drop {float(value)!r} is refused: accepted (0, 3600] s"), lines
+    assert p.stdout == ""
+    assert not bags.exists(), "nothing written"
