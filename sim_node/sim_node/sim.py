@@ -106,10 +106,12 @@ def sim_specs(params):
              "journal topics", 1e-6, 1.0, read_only=True),
         Spec("duration_s", float, 0.0, "s, sim time", "stop after this sim time (0 = run until stopped)",
              0.0, 1e6, read_only=True),
+        # bounded by the physics file's limit (I0 by default): at run time the guard of the HIL contract
+        # (refuse |i_c| > I0, where eq. 2's linear law ends) can be tightened, never switched off
         Spec("command_current_limit_A", float, params.command_current_limit, "A", "commands with a larger "
-             "|current| are refused (the last good one is held); default paper.yaml "
+             "|current| are refused (the last good one is held); default and upper bound paper.yaml "
              "amb.command_current_limit_per_bias x bias_current_A = I0, where eq. 2's linear law ends",
-             1e-3, 1e3),
+             1e-3, params.command_current_limit),
         Spec("startup_subscribers", int, 0, "readers", "lockstep: before sample 0, wait (startup_timeout_s) "
              "until sensor_voltage has this many readers, e.g. controller + recorder, so none misses the "
              "start (0 = the controller's answer is enough)", 0, 100, read_only=True),

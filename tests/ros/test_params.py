@@ -7,9 +7,11 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import yaml
 
+from amb_params import DEFAULT_PARAMETERS_FILE
 from sim_node.network import default_params_file
 from _graph import STARTUP_S
 
@@ -140,3 +142,21 @@ def test_sim_node_refuses_unknown_choices_at_run_time(observer, start_bench):
     assert not r.successful and "read-only" in r.reason
     r = _set(cl, "controller_timeout_s", 0.5)
     assert r.successful and _get(cl, "controller_timeout_s") == 0.5
+
+
+def test_the_command_current_limit_cannot_be_raised_above_i0_at_run_time(observer, start_bench):
+    """The HIL contract's guard (refuse |i_c| > I0, README) cannot be switched off by `ros2 param set`:
+    command_current_limit_A is bounded by I0 from paper.yaml (read here as text); lowering it is allowed."""
+    from rcl_interfaces.srv import DescribeParameters
+    amb = yaml.safe_load(DEFAULT_PARAMETERS_FILE.read_text())["amb"]
+    i0 = amb["bias_current_A"] * amb["command_current_limit_per_bias"]
+    start_bench(nodes=("sim_node",))
+    cl = _param_client(observer, "sim_node")
+    for bad in (1000.0, 2.0 * i0, float(np.nextafter(i0, 2.0 * i0))):
+        r = _set(cl, "command_current_limit_A", bad)
+        assert not r.successful, bad
+        assert _get(cl, "command_current_limit_A") == i0, "the guard is kept"
+    d = _call(cl["describe_parameters"], DescribeParameters.Request(names=["command_current_limit_A"])).descriptors[0]
+    assert d.floating_point_range[0].to_value == i0
+    r = _set(cl, "command_current_limit_A", 0.5 * i0)
+    assert r.successful and _get(cl, "command_current_limit_A") == 0.5 * i0
