@@ -151,6 +151,48 @@ def _ignore(_msg) -> None:
     pass
 
 
+class SilenceTimer:
+    """How long the other end of the loop has been silent (wall s), not counting this process's own stalls.
+
+    The waiting thread waits in slices of at most :attr:`SLICE_S` and calls :meth:`waited` after each
+    with the time it asked for. A wake that comes more than :attr:`LATE_S` later than asked means this
+    process did not run meanwhile (descheduled on a busy machine, stopped, its GIL held by another
+    thread, its DDS threads not yet through what arrived): that excess is the waiter's own stall, not
+    the other end's silence, and is not counted. The silence of a controller that really stopped
+    answering is counted in full while the plant runs, so it is still found after ``timeout`` s.
+    ``clock`` (monotonic wall seconds) is injectable for tests.
+    """
+
+    #: longest single wait (wall s): how soon a stall of the waiter is seen
+    SLICE_S = 0.05
+    #: lateness of a wake (wall s) still counted as waiting: ordinary scheduling delay
+    LATE_S = 0.01
+
+    def __init__(self, timeout: float, clock=time.monotonic):
+        self.timeout = float(timeout)
+        self.clock = clock
+        self.silent = 0.0          # counted silence (s)
+        self.stalled = 0.0         # own stalls left out (s)
+        self._mark = clock()
+
+    def next_wait(self) -> float:
+        """The next slice to wait (s): at most SLICE_S, at most what is left of the timeout."""
+        return max(0.0, min(self.SLICE_S, self.timeout - self.silent))
+
+    def waited(self, asked: float) -> None:
+        """A wait that asked ``asked`` s has returned: count the silence, leave out the stall."""
+        now = self.clock()
+        elapsed, self._mark = now - self._mark, now
+        own = max(0.0, elapsed - asked - self.LATE_S)
+        self.stalled += own
+        self.silent += elapsed - own
+
+    @property
+    def expired(self) -> bool:
+        # 1 ns of slack: a timeout of n slices is reached after n, whatever the float sum's rounding
+        return self.silent >= self.timeout - 1e-9
+
+
 class BadMessage(ValueError):
     """A loop message with the wrong length or non-finite entries."""
 

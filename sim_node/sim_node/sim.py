@@ -3,8 +3,11 @@
 Lockstep (default, the PX4-SITL pattern), for every control sample k at t_k = k Ts:
 
 1. publish the probe voltages of sample k on ``sensor_voltage`` ([k, t, v_x1, v_y1, v_x2, v_y2]);
-2. wait (wall-clock timeout ``controller_timeout_s``) for the reply of sample k on
-   ``control_current``; stale replies (older k) are dropped, malformed ones refused (the last
+2. wait for the reply of sample k on ``control_current`` until the controller has been silent
+   for ``controller_timeout_s`` (wall clock; the plant's own stalls while it waits - a busy
+   machine, a stopped process - are not counted, :class:`amb_ros.lockstep.SilenceTimer`); the
+   timeout starts only after the controller has answered sample 0 (the start-up handshake,
+   ``startup_timeout_s``); stale replies (older k) are dropped, malformed ones refused (the last
    good command is held) and reported on /diagnostics;
 3. hold that command (zero-order hold, optionally ``command_delay_samples`` late) and integrate
    the plant to t_{k+1}.
@@ -289,7 +292,7 @@ class SimNode:
         self.first_contact = [False, False]
         self.n_events = 0
         self.stats = dict(samples=0, timeouts=0, refused=0, stale=0, last_refusal="", integrator_failures=0,
-                          degraded=False, waiting_since=None, rate=0.0, started=None)
+                          degraded=False, waiting_since=None, rate=0.0, started=None, own_stalls_s=0.0)
         self._rate_mark = (time.monotonic(), 0)
         self.diag_timer = node.create_timer(1.0, self.publish_diagnostics,
                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -531,6 +534,7 @@ class SimNode:
         values = dict(mode=self.mode, placement="embedded" if self.embedded else "external", catcher=self.catcher,
                       sample=self.k, sim_time_s=t, sample_rate_hz=self.rate, samples_per_wall_s=st["rate"],
                       controller_timeouts=st["timeouts"], refused_commands=st["refused"],
+                      own_stalls_s=round(st["own_stalls_s"], 3),
                       last_refusal=st["last_refusal"], stale_commands=st["stale"],
                       integrator_failures=st["integrator_failures"], power="on" if self.powered else "off",
                       **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
@@ -539,32 +543,55 @@ class SimNode:
 
     # ---- the loop ------------------------------------------------------------------------------
     def _receive(self, k, timeout):
-        """The command for sample k: (current, zeta), 'refused' (hold) or None on timeout."""
-        deadline = time.monotonic() + timeout
+        """The command for sample k: (current, zeta), 'refused' (hold) or None once the controller has
+        been silent for ``timeout`` wall s. The plant's own stalls while it waits (a busy machine, a
+        stopped process, another thread holding the GIL) are not the controller's silence and do not
+        count (:class:`amb_ros.lockstep.SilenceTimer`)."""
+        silence = lockstep.SilenceTimer(timeout)
         limit = self.values["command_current_limit_A"]
-        while True:
-            remaining = deadline - time.monotonic()
-            msg = self.inbox.take(max(remaining, 0.0))
-            if self.stop_requested:
-                raise _Stop()
-            if msg is None:
-                return None
-            data = msg.data
-            try:
-                kk, _t, cur, zeta = lockstep.check_command(data, limit)
-            except lockstep.BadMessage as exc:
-                kk = lockstep.sample_index_of(data)
-                self.stats["refused"] += 1
-                self.stats["last_refusal"] = str(exc)
-                if self.stats["refused"] <= 5 or self.stats["refused"] % 1000 == 0:
-                    self.log.warn(f"refused command ({self.stats['refused']} so far): {exc}; holding the last "
-                                  f"good command")
-                if kk == k:
-                    return "refused"
-                continue
+        try:
+            while True:
+                asked = silence.next_wait()
+                msg = self.inbox.take(asked)
+                silence.waited(asked)
+                if self.stop_requested:
+                    raise _Stop()
+                if msg is None:
+                    if silence.expired:
+                        return None
+                    continue
+                got = self._command_for(k, msg.data, limit)
+                if got is not None:
+                    return got
+        finally:
+            if silence.stalled > 0.0:
+                self.stats["own_stalls_s"] += silence.stalled
+                if silence.stalled >= self.STALL_LOG_S:
+                    self.log.warn(f"the plant itself did not run for {silence.stalled:.2f} s (wall) while it waited "
+                                  f"for the command of sample {k}: not counted as controller silence")
+
+    #: a stall of the plant's own (wall s) that is logged
+    STALL_LOG_S = 0.2
+
+    def _command_for(self, k, data, limit):
+        """(current, zeta) if ``data`` is the good command of sample k, 'refused' if it is sample k's
+        but malformed, None for a stale or foreign one (keep waiting)."""
+        try:
+            kk, _t, cur, zeta = lockstep.check_command(data, limit)
+        except lockstep.BadMessage as exc:
+            kk = lockstep.sample_index_of(data)
+            self.stats["refused"] += 1
+            self.stats["last_refusal"] = str(exc)
+            if self.stats["refused"] <= 5 or self.stats["refused"] % 1000 == 0:
+                self.log.warn(f"refused command ({self.stats['refused']} so far): {exc}; holding the last "
+                              f"good command")
             if kk == k:
-                return cur, zeta
-            self.stats["stale"] += 1
+                return "refused"
+            return None
+        if kk == k:
+            return cur, zeta
+        self.stats["stale"] += 1
+        return None
 
     def _publish_sensor(self, k, t, volts):
         msg = self._sensor_msg

@@ -244,3 +244,46 @@ def test_killed_bring_up_leaves_no_nodes_behind_and_restarts_cleanly(domain, obs
                     p.wait(30)
                 except Exception:
                     p.kill()
+
+
+def _controller_saw_silence(observer, since, seconds):
+    """controller_node's /diagnostics (1 Hz wall) after index ``since`` report no sensor sample for
+    at least ``seconds`` (wall): the plant has not run for that long."""
+    with observer.lock:
+        msgs = list(observer.diagnostics[since:])
+    for m in msgs:
+        for s in m.status:
+            if s.name == CONTROLLER_STATUS:
+                v = {kv.key: kv.value for kv in s.values}
+                try:
+                    if float(v.get("seconds_since_last_sample", "nan")) >= seconds:
+                        return True
+                except ValueError:
+                    pass
+    return False
+
+
+def test_a_stalled_plant_is_not_a_silent_controller(domain, observer, benches):
+    """A plant that itself does not run for longer than controller_timeout_s (SIGSTOP: the extreme of
+    a busy machine, issue 19 item 1) does not count that as the controller's silence: after SIGCONT
+    the loop goes on, no controller_timeout, no power_cut. Stopped six times, at random points of its
+    loop (before the fix a stop that caught the plant waiting for a reply cut the power)."""
+    timeout_s = 1.0
+    b = start(domain, {"sim_node.controller_timeout_s": timeout_s})
+    benches.append(b)
+    ok, message = observer.trigger("restore")
+    assert ok and "levitated" in message, message
+    sim = b.procs["sim_node"].proc
+    for _ in range(6):
+        n = len(observer.diagnostics)
+        t_before = observer.sim_time()
+        sim.send_signal(signal.SIGSTOP)
+        try:
+            observer.wait_for(lambda: _controller_saw_silence(observer, n, 1.5 * timeout_s), 60,
+                              "controller_node to report the stopped plant's silence")
+        finally:
+            sim.send_signal(signal.SIGCONT)
+        observer.wait_for(lambda: observer.sim_time() > t_before + 0.01, 60, "the loop to go on after SIGCONT")
+    kinds = observer.kinds()
+    assert "controller_timeout" not in kinds and "power_cut" not in kinds, kinds
+    assert b.check() is None
