@@ -56,6 +56,7 @@ from foxglove import MessageSchema, Schema, Service, ServiceSchema
 from foxglove.websocket import Capability
 
 from .bag import message_definition, qos_profile
+from .clock import BenchClock
 from .session import INPUT_TOPICS, LOOP_SAMPLES, OUTPUT_TOPICS, RosbagsCodec
 
 STATE, BATCH, EVENT, LATCHED = "state", "batch", "event", "latched"
@@ -67,6 +68,9 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 EVENT_HISTORY = 100
 #: wall seconds between two time updates to the app
 TIME_PERIOD_S = 0.05
+#: how far (ns, sim) a message's stamp may run ahead of the bench's time and still be logged at it:
+#: daq_node's default arrival_slack_s (0.1 s); a stamp further ahead is foreign (amb_daq.clock)
+FOREIGN_LEAD_NS = 100_000_000
 DEFAULT_PORT = 8765
 LOOPBACK_NAMES = ("localhost",)
 
@@ -265,7 +269,8 @@ class LiveView:
         self.set_rates(max_rate_hz, batch_row_stride)
         self.history = {EVENTS_TOPIC: collections.deque(maxlen=EVENT_HISTORY),
                         RECORDING_TOPIC: collections.deque(maxlen=1)}
-        self.sim_time_ns = 0
+        # the app's time: moved by /clock and the truth rows only, as the recorder's (amb_daq.clock)
+        self.bench_time = BenchClock(now_ns=0)
         self._time_cap = RateCap(1.0 / TIME_PERIOD_S, burst=1)
         self.forwarded = collections.Counter()
         self.dropped = collections.Counter()
@@ -290,6 +295,16 @@ class LiveView:
                          for t, lt in self.topics.items() if lt.kind == BATCH}
 
     @property
+    def sim_time_ns(self) -> int:
+        """The bench's time (ns, sim) as the view knows it."""
+        return self.bench_time.now_ns
+
+    @property
+    def foreign_stamps(self) -> int:
+        """Messages whose stamp ran ahead of the bench's time (logged at the bench's time instead)."""
+        return self.bench_time.foreign
+
+    @property
     def port(self) -> int:
         return self.server.port
 
@@ -304,7 +319,7 @@ class LiveView:
         lt = self.topics[topic]
         kind = lt.kind
         if kind in (EVENT, LATCHED):
-            t_ns = self._event_time(topic, raw)
+            t_ns = self._place(topic, self._event_time(topic, raw))
             if topic in self.history:
                 self.history[topic].append((raw, t_ns))
             self._log(topic, raw, t_ns)
@@ -321,11 +336,11 @@ class LiveView:
                 return
         else:
             t_ns = header_stamp_ns(raw)
-        self._log(topic, raw, t_ns)
+        self._log(topic, raw, self._place(topic, t_ns))
 
     def on_clock(self, raw: bytes):
         """A /clock message: the app's current time, at most every TIME_PERIOD_S wall seconds."""
-        self.sim_time_ns = max(self.sim_time_ns, header_stamp_ns(raw))
+        self.bench_time.place("/clock", header_stamp_ns(raw), 0)
         if self._time_cap.admit(self.clock()):
             self.server.broadcast_time(self.sim_time_ns)
 
@@ -356,11 +371,15 @@ class LiveView:
             return header_stamp_ns(raw) or self.sim_time_ns
         return self.sim_time_ns
 
+    def _place(self, topic, t_ns):
+        """The sim time to log a message at: its own, unless it is foreign (amb_daq.clock)."""
+        if t_ns is None:
+            return self.sim_time_ns
+        return self.bench_time.place(topic, t_ns, FOREIGN_LEAD_NS)
+
     def _log(self, topic, raw, t_ns, count=True):
         if t_ns is None:
             t_ns = self.sim_time_ns
-        else:
-            self.sim_time_ns = max(self.sim_time_ns, t_ns)
         self.channels[topic].log(raw, log_time=max(int(t_ns), 0))
         if count:
             self.forwarded[topic] += 1

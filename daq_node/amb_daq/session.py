@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from .bag import BagError, BagRecorder, typestore
+from .clock import CLOCK_TOPICS, BenchClock
 from .bagmeta import qos_profile
 from .coverage import runs_from_spans, window_coverage
 from .instruments import BOARDS, DISPLACEMENT_COLUMNS, TEMPERATURE_NAMES, DaqFrontEnd
@@ -260,7 +261,7 @@ class DaqSession:
         self.on_recording_change = on_recording_change
         self.graph_qos = graph_qos
         self.ring: collections.deque = collections.deque()
-        self.latest_ns = None
+        self.clock = BenchClock()     # the bench's time (amb_daq.clock): only /clock and truth rows move it
         self.window_start_ns = 0      # sim time (ns) from which the open bag takes messages
         self._last_k: dict = {}       # last lockstep sample index seen per loop topic
         self.missing_samples: dict = {}   # loop samples that never arrived while recording
@@ -270,6 +271,7 @@ class DaqSession:
         self.last_status = None
         self.t_cut = None             # s: the accepted power cut of the plant's session, until a restore
         self.ignored_cuts = 0
+        self.last_ignored_cut = ""    # why the latest ignored power_cut was ignored
         # the plant session as this recorder saw it
         self.first_data_ns = None     # first sample row received in this plant session
         self.start_event_ns = None    # t of the latest `start` event
@@ -286,6 +288,15 @@ class DaqSession:
         self._registered: set = set()
         self.last_window: dict = {}   # window_record() of the last bag
         self.received: dict = {}      # input topic -> messages received
+
+    @property
+    def latest_ns(self) -> int | None:
+        """The bench's time (ns, sim): the newest truth/loop row received (:class:`BenchClock`)."""
+        return self.clock.now_ns
+
+    @latest_ns.setter
+    def latest_ns(self, value):
+        self.clock.now_ns = value
 
     # ------------------------------------------------------------------------- topics
     def recorded_inputs(self) -> dict:
@@ -328,6 +339,16 @@ class DaqSession:
             self._check_session(msg)
         if topic not in _NOT_DATA and entry is not None:
             self._data_seen(t_first_ns, t_ns)
+        # only the bench's own time moves the clock; a stamp far ahead of it is foreign (amb_daq.clock)
+        foreign_before = self.clock.foreign
+        placed = self.clock.place(topic, t_ns, int(self.opt.arrival_slack * 1e9))
+        if self.clock.foreign != foreign_before:
+            n = self.clock.foreign
+            if n <= 3 or n % 1000 == 0:
+                self.log("warn", f"foreign stamp #{n} filed at the bench's time: {self.clock.last_foreign} "
+                                 f"(only /clock and the truth rows move the recorder's clock)")
+        if placed is not None and placed != t_ns:
+            t_first_ns = t_ns = placed
         outputs = []
         if topic == TRUTH_TOPIC:
             cols, rows = self.codec.batch(msg)
@@ -336,14 +357,15 @@ class DaqSession:
             self._count_gaps(topic, msg)
         if topic == LOOP_BATCH_TOPIC and msg is not None:
             self._count_batch_gaps(topic, msg)
-        if topic in self.recorded_inputs():
+        if topic in self.recorded_inputs() and placed is not None:
+            # (before the bench's first truth row a message has no bench time to be filed under)
             dt = _row_spacing_ns(msg, t_first_ns, t_ns) if topic in COVERAGE_TOPICS else None
             self._record(topic, t_ns, data, t_first_ns, dt)
         for ot, ons, ob, ofirst in outputs:
             self._record(ot, ons, ob, ofirst)
         if topic == EVENTS_TOPIC:
-            self._event(msg.data, t_ns)
-        self._advance(t_ns)
+            self._event(msg.data, span[1])
+        self._advance(topic in CLOCK_TOPICS)
         return [(ot, ons, ob) for ot, ons, ob, _ in outputs]
 
     def _check_session(self, msg):
@@ -361,7 +383,7 @@ class DaqSession:
         self._session_k = last
 
     def _new_session(self):
-        self.latest_ns = None
+        self.clock.now_ns = None
         self.first_data_ns = None
         self.t_cut = None
         self._pending_cut = None
@@ -456,6 +478,9 @@ class DaqSession:
         if self.first_data_ns is not None and t_cut_ns < self.first_data_ns:
             return (f"it is from before the first sample this recorder received (t="
                     f"{self.first_data_ns * 1e-9:.6f} s): an old event handed to a late joiner")
+        if self.clock.is_foreign(t_cut_ns, int(self.opt.arrival_slack * 1e9)):
+            return (f"it is ahead of the bench's time (newest sample t={self.latest_ns * 1e-9:.6f} s) by more "
+                    f"than arrival_slack_s: not the plant's")
         if self.latest_ns is not None:
             horizon = self.latest_ns - int(self.opt.pre_trigger * 1e9) - int(self.opt.arrival_slack * 1e9)
             if t_cut_ns < horizon:
@@ -467,7 +492,8 @@ class DaqSession:
         reason = self.stale_cut_reason(t_ns)
         if reason:
             self.ignored_cuts += 1
-            self.log("warn", f"power_cut at t={t_ns * 1e-9:.6f} s ignored: {reason}")
+            self.last_ignored_cut = f"power_cut at t={t_ns * 1e-9:.6f} s ignored: {reason}"
+            self.log("warn", self.last_ignored_cut)
             return
         self.t_cut = t_ns * 1e-9
         if self.opt.auto_trigger and self.recorder is None:
@@ -538,9 +564,14 @@ class DaqSession:
             if self.on_recording_change:
                 self.on_recording_change(self.status())
 
-    def _advance(self, t_ns):
-        if self.latest_ns is None or t_ns > self.latest_ns:
-            self.latest_ns = t_ns
+    def _advance(self, clock_moved: bool):
+        """After a message: with the bench's clock moved, drop what left the pre-trigger ring and end a
+        triggered bag whose window is complete; always, take note of a failed writer."""
+        if clock_moved and self.latest_ns is not None:
+            self._pop_ring()
+        self._check_writer()
+
+    def _pop_ring(self):
         slack = int(self.opt.arrival_slack * 1e9)
         horizon = self.latest_ns - int(self.opt.pre_trigger * 1e9) - slack
         ring = self.ring
@@ -556,6 +587,8 @@ class DaqSession:
         if (self.recorder is not None and self.stop_at_ns is not None
                 and self.latest_ns > self.stop_at_ns + slack):
             self.stop_recording(reason="post-trigger window complete")
+
+    def _check_writer(self):
         if self.recorder is not None and self.recorder.status.state == "failed":
             # the writer thread stopped on a write error and salvaged the bag: report, keep serving
             rec, self.recorder = self.recorder, None
@@ -698,7 +731,9 @@ class DaqSession:
                 "written_to_s": None if written_to is None else written_to * 1e-9,
                 "complete": (None if r is not None or not self.last_window
                              else self.last_window.get("complete") == "true"),
-                "t_cut": self.t_cut, "ignored_cuts": self.ignored_cuts, "received": dict(self.received)}
+                "t_cut": self.t_cut, "ignored_cuts": self.ignored_cuts, "last_ignored_cut": self.last_ignored_cut,
+                "foreign_stamps": self.clock.foreign, "last_foreign_stamp": self.clock.last_foreign,
+                "received": dict(self.received)}
 
     def close(self):
         """Finish an open recording (SIGINT/SIGTERM path)."""
