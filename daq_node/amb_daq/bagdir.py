@@ -14,6 +14,7 @@ An absolute ``bag_dir`` is used as it is.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 BAG_BASE_ENV = "AMB_BAG_BASE"
@@ -45,3 +46,16 @@ def resolve_bag_dir(bag_dir, env=None) -> Path:
         return p
     base, _ = bag_base(env)
     return (base / p).absolute()
+
+
+#: what a run_label may hold: it becomes part of a directory name under bag_dir
+RUN_LABEL_CHARS = re.compile(r"[A-Za-z0-9._+-]*")
+
+
+def check_run_label(label: str) -> str | None:
+    """None if ``label`` may suffix a run name (``bags/<UTC>_<catcher>_<label>``), else the reason:
+    a path separator or '..' would put the bag outside bag_dir."""
+    if not isinstance(label, str) or not RUN_LABEL_CHARS.fullmatch(label) or ".." in label:
+        return (f"parameter run_label = {label!r} is refused: accepted letters, digits and . _ + - "
+                f"(no path separator, no '..': the label is part of the bag's directory name)")
+    return None

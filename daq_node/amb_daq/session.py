@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from .bag import BagError, BagRecorder, typestore
+from .bagdir import check_run_label
 from .clock import CLOCK_TOPICS, BenchClock
 from .bagmeta import qos_profile
 from .coverage import runs_from_spans, window_coverage
@@ -604,6 +605,10 @@ class DaqSession:
         """Open a new bag with the pre-trigger buffer. Returns (ok, message)."""
         if self.recorder is not None:
             return False, f"already recording to {self.recorder.bag_dir}"
+        bad_label = check_run_label(self.opt.run_label if label is None else label)
+        if bad_label:
+            self.log("error", f"cannot start recording: {bad_label}")
+            return False, f"cannot start recording: {bad_label}"
         t_trig = t_trigger_ns if t_trigger_ns is not None else (self.latest_ns or 0)
         root = Path(self.opt.bag_root)
         base = run_name(self.opt.catcher, self.opt.run_label if label is None else label)

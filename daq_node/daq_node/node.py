@@ -52,7 +52,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from std_srvs.srv import Trigger
 
-from amb_daq.bagdir import bag_base, resolve_bag_dir
+from amb_daq.bagdir import bag_base, check_run_label, resolve_bag_dir
 from amb_daq.params import SPECS, InstrumentParameterError, load_instruments
 from amb_daq.session import (OUTPUT_TOPICS, DaqSession, RosbagsCodec, SessionOptions,
                              subscribed_inputs)
@@ -102,9 +102,11 @@ NODE_PARAMETERS = {
     "bag_dir": ("bags", "string", "directory the bags are written into; a relative one is resolved against "
                 "$AMB_BAG_BASE, else the bench checkout amb_daq runs from, else the working directory",
                 None, False),
-    "catcher": ("ddcb", "string", "catcher bearing of the run, for run names and metadata: ddcb | sdcb",
-                None, False),
-    "run_label": ("", "string", "optional suffix of run names", None, False),
+    # read-only: a catcher changed at run time would label bags with another catcher than the plant's
+    "catcher": ("ddcb", "string", "catcher bearing of the run, for run names and metadata: ddcb | sdcb "
+                "(the plant's, sim_node catcher; read-only like it)", None, True),
+    "run_label": ("", "string", "optional suffix of run names: letters, digits and . _ + - (no path separator, "
+                  "no '..')", None, False),
     "auto_trigger": (True, "bool", "start a recording at the plant's power_cut event", None, False),
     "pre_trigger_s": (0.05, "double", "pre-trigger window kept before a trigger (s, sim time)", (0.0, 10.0), False),
     "post_trigger_s": (0.5, "double", "automatic recording length after the trigger (s, sim time; 0 = until "
@@ -224,6 +226,8 @@ class DaqNode(Node):
         if name in CHOICES and value not in CHOICES[name]:
             raise ParameterSetupError(f"parameter {name} = {value!r} is refused: accepted "
                                       f"{' | '.join(CHOICES[name])}")
+        if name == "run_label" and check_run_label(value):
+            raise ParameterSetupError(check_run_label(value))
 
     def _override_value(self, name):
         ov = self._parameter_overrides.get(name) if hasattr(self, "_parameter_overrides") else None
@@ -255,6 +259,8 @@ class DaqNode(Node):
             if prm.name in CHOICES and prm.value not in CHOICES[prm.name]:
                 return SetParametersResult(successful=False, reason=(
                     f"{prm.name} = {prm.value!r} is refused: accepted {' | '.join(CHOICES[prm.name])}"))
+            if prm.name == "run_label" and check_run_label(prm.value):
+                return SetParametersResult(successful=False, reason=check_run_label(prm.value))
             if prm.name in NODE_PARAMETERS:
                 new[prm.name] = prm.value
         opt = self._options(new)

@@ -282,6 +282,7 @@ def _run_bad(tmp_path, ros_domain, *args):
     ("pre_trigger_s:=20.0", ["pre_trigger_s", "20.0", "[0, 10]"]),
     ("daq.ni9215.sample_rate_hz:=200000.0", ["daq.ni9215.sample_rate_hz", "200000.0", "(0, 100000] Hz"]),
     ("catcher:=tdcb", ["catcher", "tdcb", "ddcb | sdcb"]),
+    ("run_label:=../../escape", ["run_label", "'../../escape'", "no path separator, no '..'"]),
 ])
 def test_bad_start_up_value_exits_non_zero_with_one_line(arg, expect, tmp_path, ros_domain):
     out = _run_bad(tmp_path, ros_domain, f"bag_dir:={tmp_path}", arg)
@@ -319,8 +320,14 @@ def test_bad_runtime_value_is_refused(tmp_path, ros_domain, harness):
         ro = set_("daq.ni9215.sample_rate_hz", 10000.0)
         assert not ro.successful, ro.reason
         assert "read-only" in ro.reason and "daq.ni9215.sample_rate_hz" in ro.reason, ro.reason
-        ch = set_("catcher", "tdcb")
-        assert not ch.successful and "ddcb | sdcb" in ch.reason
+        # the catcher is the plant's (read-only there too): bags cannot be labelled with another one
+        ch = set_("catcher", "sdcb")
+        assert not ch.successful and "read-only" in ch.reason, ch.reason
+        # a run_label is part of the bag's directory name: no way out of bag_dir (issue 19 item 6)
+        for label in ("../../escape", "a/b", "..", "x\\y"):
+            bad = set_("run_label", label)
+            assert not bad.successful and "run_label" in bad.reason and "no path separator" in bad.reason, bad.reason
+        assert set_("run_label", "rig-2.b_1").successful
         ok = set_("pre_trigger_s", 0.1)
         assert ok.successful
     finally:
