@@ -665,7 +665,7 @@ class DaqSession:
         """custom_data keys of the open bag that only its end knows: the window asked for, the
         stretch its truth and loop rows cover without a gap, whether that is the whole window."""
         start_ns = self.window_start_ns
-        end_ns = self.stop_at_ns if self.stop_at_ns is not None else (self.latest_ns or start_ns)
+        end_ns = self.stop_at_ns if self.stop_at_ns is not None else self._manual_end_ns(start_ns)
         ws, we = start_ns * 1e-9, end_ns * 1e-9
         out = {"window_start_s": f"{ws:.9f}", "window_end_s": f"{we:.9f}"}
         per_topic, lo, hi, complete = {}, None, None, True
@@ -687,6 +687,20 @@ class DaqSession:
         if self.t_cut is not None:
             out["t_cut"] = f"{self.t_cut:.9f}"
         return out
+
+    def _manual_end_ns(self, start_ns) -> int:
+        """End of a manual recording's window: the bench's time at the stop (its newest truth/loop
+        row), or the newest row every coverage topic has reached when one lags by at most
+        arrival_slack (the truth and loop batches of the same samples arrive one after the other,
+        so a stop between them would call the bag one batch short)."""
+        end_ns = self.latest_ns or start_ns
+        lasts = [max(b for _a, b, _dt in self._bag_spans.get(t, ())) if self._bag_spans.get(t) else None
+                 for t in self.coverage_topics()]
+        if lasts and None not in lasts:
+            lagging = _ns(min(lasts))
+            if 0 <= end_ns - lagging <= int(self.opt.arrival_slack * 1e9):
+                end_ns = lagging
+        return end_ns
 
     def stop_recording(self, reason="service"):
         if self.recorder is None:

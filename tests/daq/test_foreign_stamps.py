@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rosbags.highlevel import AnyReader
 
 from amb_daq.clock import BenchClock
@@ -103,3 +104,43 @@ def test_the_bench_clock_rule():
     assert c.place("/diagnostics", WALL_STAMP_S * 10 ** 9, lead) == 10_000_000 and c.foreign == 1
     assert c.now_ns == 10_000_000, "only a clock topic moves the clock"
     assert c.place("/clock", 9_000_000, lead) == 9_000_000 and c.now_ns == 10_000_000, "never back"
+
+
+def test_a_manual_recording_is_complete_to_the_last_sample(tmp_path):
+    """/daq/start_recording then /daq/stop_recording (issue 19 item 4): the window ends at the last
+    sample the truth and loop rows reached, so the bag is complete - not one sample short because a
+    1 kHz joint state of the next batch's first sample came first, nor one batch short because the
+    stop fell between the truth and the loop batch of the same samples."""
+    from amb_plant.truth import TRUTH_COLUMNS
+    codec = RosbagsCodec()
+    s = DaqSession(load_parameters(), load_instruments(), codec,
+                   SessionOptions(bag_root=str(tmp_path), pre_trigger=0.001, arrival_slack=0.002, auto_trigger=False))
+    T = codec.ts.types
+    cols = list(TRUTH_COLUMNS)
+
+    def truth(k0):
+        rows = np.zeros((100, len(cols)))
+        rows[:, 0] = np.arange(k0, k0 + 100) * TS
+        return codec.multiarray(cols, rows)
+
+    def joint_state(k):
+        ns = round(k * TS * 1e9)
+        msg = T["sensor_msgs/msg/JointState"](
+            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10 ** 9,
+                                                                                   nanosec=ns % 10 ** 9), frame_id="rotor"),
+            name=["rotor"], position=np.zeros(1), velocity=np.zeros(1), effort=np.zeros(0))
+        return bytes(codec.ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+
+    for k0 in range(0, 1000, 100):
+        s.on_input("/amb/truth/joint_states", joint_state(k0))    # published before its batch is full
+        s.on_input("/amb/truth/signals", truth(k0))
+        s.on_input("/amb/truth/loop", _loop_batch(codec, k0))
+        if k0 == 300:
+            assert s.start_recording()[0]
+    s.on_input("/amb/truth/joint_states", joint_state(1000))
+    s.on_input("/amb/truth/signals", truth(1000))                   # its loop batch not yet in
+    ok, message = s.stop_recording()
+    assert ok and "complete window" in message, message
+    w = s.last_window
+    assert w["complete"] == "true"
+    assert float(w["window_end_s"]) == pytest.approx(999 * TS), "the last sample both topics reached"
