@@ -37,7 +37,7 @@ from pathlib import Path
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 
-from .graph_client import Client, RecorderWatch, refuse_if_bench_running, wait_for_recorder
+from .graph_client import Client, RecorderWatch, recorder_verdict, refuse_if_bench_running, wait_for_recorder
 from .network import PROFILE_VARS, default_params_file, network_env, network_summary
 
 NODES = {
@@ -261,20 +261,32 @@ def _parse_sets(items) -> dict:
 def cmd_trigger(service: str, args) -> int:
     t0 = time.monotonic()
     client = Client()
+    recorded = None           # (taken, what) of the recorder after a cut, with a recorder on the graph
     try:
+        watch = None
         if service == "fail" and not getattr(args, "no_recorder_wait", False):
             def note(text):
                 print(f"amb-bench: {text}", file=sys.stderr, flush=True)
             watch = RecorderWatch(client)          # subscribed from the start: discovery runs meanwhile
             client.wait_for_service(service, args.wait)
             note(wait_for_recorder(client, args.timeout, log=note, watch=watch, since=t0))
+        before = dict(watch.last) if watch is not None and watch.last is not None else None
         ok, message = client.trigger(service, timeout=args.timeout, wait_service=args.wait)
+        if ok and before is not None:
+            # success only for a cut the recorder took: a cut it ignored is a drop without a bag
+            recorded = recorder_verdict(watch, before)
     except TimeoutError as exc:
         print(f"amb-bench: {exc}", file=sys.stderr)
         return 2
     finally:
         client.close()
     print(f"success: {str(ok).lower()}\nmessage: {message}")
+    if recorded is not None:
+        taken, what = recorded
+        if not taken:
+            print(f"amb-bench: WARNING: the power was cut, but {what}", file=sys.stderr, flush=True)
+            return 1
+        print(f"amb-bench: {what}", file=sys.stderr, flush=True)
     return 0 if ok else 1
 
 # ---- up ------------------------------------------------------------------------------------------

@@ -143,6 +143,36 @@ def wait_for_recorder(client, timeout: float, log=None, watch=None, since=None) 
     return "recorder recording" if st.get("recording") else "recorder armed (pre-trigger window held)"
 
 
+#: wall seconds a fail call waits, after the cut, for the recorder to say whether it took the cut
+#: (the power_cut event reached daq_node ~1.5 s late under lockstep load; its state is published at
+#: once on a new bag and at least every second)
+RECORDER_VERDICT_S = 30.0
+
+
+def recorder_verdict(watch, before: dict | None, timeout: float = RECORDER_VERDICT_S) -> tuple[bool, str]:
+    """After a cut: (True, what) once the recorder (``watch``) shows it took the cut - a new
+    recording, or the cut noted (``t_cut``) - or (False, why not): the cut ignored (``ignored_cuts``
+    grew: its reason), or no word within ``timeout`` wall s. ``before``: its state before the cut."""
+    before = before or {}
+    ignored0 = int(before.get("ignored_cuts") or 0)
+    bag0 = before.get("bag")
+    deadline = time.monotonic() + timeout
+    while True:
+        st = watch.last or {}
+        if int(st.get("ignored_cuts") or 0) > ignored0:
+            return False, f"daq_node did not record this cut: {st.get('last_ignored_cut') or 'ignored'}"
+        if st.get("recording") and st.get("bag") and (st.get("bag") != bag0 or not before.get("recording")):
+            return True, f"recorder: recording {st['bag']}"
+        if st.get("t_cut") is not None and before.get("t_cut") is None:
+            if st.get("recording"):
+                return True, f"recorder: recording {st.get('bag')}"
+            return False, ("daq_node noted the cut but records no bag of it (auto_trigger is false: "
+                           "start one with /daq/start_recording)")
+        if time.monotonic() > deadline:
+            return False, f"daq_node said nothing of this cut within {timeout:g} s: no bag of it may exist"
+        watch.client.spin_for(0.1)
+
+
 # ---- one bench per domain -------------------------------------------------------------------------
 #: the hardware-in-the-loop topics (relative to the namespace): one plant and one controller each
 LOOP_TOPICS = ("sensor_voltage", "control_current")

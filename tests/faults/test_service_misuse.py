@@ -6,10 +6,14 @@ per fail, every answer consistent with the cut the plant reports on /amb/events.
 """
 from __future__ import annotations
 
+import json
 import re
 
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
 from amb_plant.truth import TRUTH_COLUMNS
-from _faults import STARTUP_S, Client, concurrent, orbit_radius, start
+from _faults import STARTUP_S, Client, concurrent, orbit_radius, run_cli, start
 
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
 CUT_T = re.compile(r"power cut at t=([0-9.]+) s")
@@ -116,3 +120,30 @@ def test_concurrent_fail_and_restore_from_three_clients(params, domain, observer
     finally:
         for c in clients:
             c.close()
+
+
+def test_amb_bench_fail_warns_when_the_recorder_ignores_the_cut(domain, observer, benches):
+    """`amb-bench fail` reports success only for a cut the recorder took (issue 19 item 3): a
+    stand-in daq_node (this test's node on /daq/recording: armed, then the cut ignored with its
+    reason, as DaqSession says it) makes the command warn and exit 1 after a real cut."""
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = observer.node.create_publisher(String, "/daq/recording", latched)
+    state = {"state": "idle", "recording": False, "bag": "", "armed": True, "pre_trigger_s": 0.05,
+             "buffer_from_s": 0.0, "buffer_to_s": 0.05, "t_cut": None, "ignored_cuts": 0, "last_ignored_cut": ""}
+    pub.publish(String(data=json.dumps(state)))
+
+    def on_event(msg):
+        e = json.loads(msg.data)
+        if e["kind"] == "power_cut":
+            reason = f"power_cut at t={e['t']:.6f} s ignored: it is older than the pre-trigger ring"
+            pub.publish(String(data=json.dumps({**state, "ignored_cuts": 1, "last_ignored_cut": reason})))
+    observer.node.create_subscription(String, "/amb/events", on_event, 100)
+    b = start(domain)
+    benches.append(b)
+    ok, message = observer.trigger("restore")
+    assert ok, message
+    code, out = run_cli(domain, "fail", "--timeout", "120")
+    assert code == 1, out
+    assert "success: true" in out and "power cut at t=" in out, out
+    assert "amb-bench: WARNING: the power was cut, but daq_node did not record this cut: power_cut at t=" in out, out
+    assert "older than the pre-trigger ring" in out, out
