@@ -50,5 +50,17 @@
         </userTransports>
       </rtps>
     </participant>
+
+    <!-- Reliable writers announce what they sent every 0.1 s (Fast DDS default 3 s): a loop sample or
+         reply dropped while a process did not run (a shared memory port not read in time) is repaired
+         within ~0.1 s instead of ~3 s, far below controller_timeout_s (issue 19 item 1). -->
+    <data_writer profile_name="amb_bench_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

@@ -292,7 +292,7 @@ class SimNode:
         self.first_contact = [False, False]
         self.n_events = 0
         self.stats = dict(samples=0, timeouts=0, refused=0, stale=0, last_refusal="", integrator_failures=0,
-                          degraded=False, waiting_since=None, rate=0.0, started=None, own_stalls_s=0.0)
+                          degraded=False, waiting_since=None, rate=0.0, started=None, own_stalls_s=0.0, resent=0)
         self._rate_mark = (time.monotonic(), 0)
         self.diag_timer = node.create_timer(1.0, self.publish_diagnostics,
                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
@@ -534,7 +534,7 @@ class SimNode:
         values = dict(mode=self.mode, placement="embedded" if self.embedded else "external", catcher=self.catcher,
                       sample=self.k, sim_time_s=t, sample_rate_hz=self.rate, samples_per_wall_s=st["rate"],
                       controller_timeouts=st["timeouts"], refused_commands=st["refused"],
-                      own_stalls_s=round(st["own_stalls_s"], 3),
+                      own_stalls_s=round(st["own_stalls_s"], 3), resent_samples=st["resent"],
                       last_refusal=st["last_refusal"], stale_commands=st["stale"],
                       integrator_failures=st["integrator_failures"], power="on" if self.powered else "off",
                       **{f"publishers_{t.rsplit('/', 1)[-1]}": n for t, n in counts.items()})
@@ -542,16 +542,23 @@ class SimNode:
         self.diag_pub.publish(msg)
 
     # ---- the loop ------------------------------------------------------------------------------
-    def _receive(self, k, timeout):
+    def _receive(self, k, timeout, resend=None):
         """The command for sample k: (current, zeta), 'refused' (hold) or None once the controller has
         been silent for ``timeout`` wall s. The plant's own stalls while it waits (a busy machine, a
         stopped process, another thread holding the GIL) are not the controller's silence and do not
-        count (:class:`amb_ros.lockstep.SilenceTimer`)."""
+        count (:class:`amb_ros.lockstep.SilenceTimer`).
+
+        ``resend()`` publishes sample k again: after every RESEND_S of silence and after a stall of
+        the plant's own. A sample or reply that DDS dropped while a process did not run (a shared
+        memory port that was not read in time) is otherwise only repaired by the reliable writer's
+        next heartbeat, seconds later; the controller answers a repeated k with the same reply."""
         silence = lockstep.SilenceTimer(timeout)
         limit = self.values["command_current_limit_A"]
+        next_resend = self.RESEND_S
         try:
             while True:
                 asked = silence.next_wait()
+                stalled = silence.stalled
                 msg = self.inbox.take(asked)
                 silence.waited(asked)
                 if self.stop_requested:
@@ -559,6 +566,10 @@ class SimNode:
                 if msg is None:
                     if silence.expired:
                         return None
+                    if resend is not None and (silence.silent >= next_resend or silence.stalled > stalled):
+                        resend()
+                        self.stats["resent"] += 1
+                        next_resend = silence.silent + self.RESEND_S
                     continue
                 got = self._command_for(k, msg.data, limit)
                 if got is not None:
@@ -572,6 +583,8 @@ class SimNode:
 
     #: a stall of the plant's own (wall s) that is logged
     STALL_LOG_S = 0.2
+    #: silence (wall s) after which the plant publishes the awaited sample again (the handshake's period)
+    RESEND_S = 0.2
 
     def _command_for(self, k, data, limit):
         """(current, zeta) if ``data`` is the good command of sample k, 'refused' if it is sample k's
@@ -704,7 +717,8 @@ class SimNode:
                 if got is None:
                     self._publish_sensor(k, t, volts)
                     self.chores()           # while the controller computes
-                    got = self._receive(k, self.values["controller_timeout_s"])
+                    got = self._receive(k, self.values["controller_timeout_s"],
+                                        resend=lambda: self._publish_sensor(k, t, volts))
                 while got is None:
                     self.stats["timeouts"] += 1
                     action = self.values["timeout_action"]
@@ -720,7 +734,8 @@ class SimNode:
                             self.event("controller_timeout", t, None, msg + "; waiting")
                             self.log.warn(msg + "; waiting (timeout_action = wait)")
                         self._publish_sensor(k, t, volts)
-                        got = self._receive(k, self.values["controller_timeout_s"])
+                        got = self._receive(k, self.values["controller_timeout_s"],
+                                        resend=lambda: self._publish_sensor(k, t, volts))
                         continue
                     # power_loss: what a real rig sees when its controller dies
                     self.event("controller_timeout", t, None, msg + "; amplifier power lost")

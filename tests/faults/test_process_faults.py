@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
 import time
 
 import numpy as np
@@ -263,27 +264,35 @@ def _controller_saw_silence(observer, since, seconds):
     return False
 
 
-def test_a_stalled_plant_is_not_a_silent_controller(domain, observer, benches):
-    """A plant that itself does not run for longer than controller_timeout_s (SIGSTOP: the extreme of
-    a busy machine, issue 19 item 1) does not count that as the controller's silence: after SIGCONT
-    the loop goes on, no controller_timeout, no power_cut. Stopped six times, at random points of its
-    loop (before the fix a stop that caught the plant waiting for a reply cut the power)."""
+def test_a_busy_machine_or_a_stalled_plant_is_not_a_silent_controller(domain, observer, benches):
+    """The bench started while two CPU hogs (one per core, killed at the end) load the machine, then
+    its plant stopped six times for longer than controller_timeout_s (SIGSTOP, at random points of its
+    loop: the extreme of a busy machine): the plant does not count its own stalls as the controller's
+    silence (issue 19 item 1). No controller_timeout, no power_cut, at start-up or after a SIGCONT
+    (before the fix a stop that caught the plant waiting for a reply cut the power)."""
     timeout_s = 1.0
-    b = start(domain, {"sim_node.controller_timeout_s": timeout_s})
-    benches.append(b)
-    ok, message = observer.trigger("restore")
-    assert ok and "levitated" in message, message
-    sim = b.procs["sim_node"].proc
-    for _ in range(6):
-        n = len(observer.diagnostics)
-        t_before = observer.sim_time()
-        sim.send_signal(signal.SIGSTOP)
-        try:
-            observer.wait_for(lambda: _controller_saw_silence(observer, n, 1.5 * timeout_s), 60,
-                              "controller_node to report the stopped plant's silence")
-        finally:
-            sim.send_signal(signal.SIGCONT)
-        observer.wait_for(lambda: observer.sim_time() > t_before + 0.01, 60, "the loop to go on after SIGCONT")
+    hogs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(2)]
+    try:
+        b = start(domain, {"sim_node.controller_timeout_s": timeout_s})
+        benches.append(b)
+        ok, message = observer.trigger("restore")
+        assert ok and "levitated" in message, message
+        sim = b.procs["sim_node"].proc
+        for _ in range(6):
+            n = len(observer.diagnostics)
+            t_before = observer.sim_time()
+            sim.send_signal(signal.SIGSTOP)
+            try:
+                observer.wait_for(lambda: _controller_saw_silence(observer, n, 1.5 * timeout_s), 60,
+                                  "controller_node to report the stopped plant's silence")
+            finally:
+                sim.send_signal(signal.SIGCONT)
+            observer.wait_for(lambda: observer.sim_time() > t_before + 0.01, 60, "the loop to go on after SIGCONT")
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait(10)
     kinds = observer.kinds()
-    assert "controller_timeout" not in kinds and "power_cut" not in kinds, kinds
+    logs = "\n".join(f"[{name}] {line}" for name in ("sim_node", "controller_node") for line in b.procs[name].tail)
+    assert "controller_timeout" not in kinds and "power_cut" not in kinds, f"{kinds}\n{logs}"
     assert b.check() is None
