@@ -24,6 +24,7 @@ import argparse
 import ctypes
 import importlib.util
 import multiprocessing
+import math
 import os
 import queue
 import signal
@@ -38,7 +39,7 @@ from pathlib import Path
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 
-from .graph_client import Client, RecorderWatch, refuse_if_bench_running, wait_for_recorder
+from .graph_client import Client, RecorderWatch, recorder_verdict, refuse_if_bench_running, wait_for_recorder
 from .network import PROFILE_VARS, default_params_file, network_env, network_summary
 
 NODES = {
@@ -262,20 +263,32 @@ def _parse_sets(items) -> dict:
 def cmd_trigger(service: str, args) -> int:
     t0 = time.monotonic()
     client = Client()
+    recorded = None           # (taken, what) of the recorder after a cut, with a recorder on the graph
     try:
+        watch = None
         if service == "fail" and not getattr(args, "no_recorder_wait", False):
             def note(text):
                 print(f"amb-bench: {text}", file=sys.stderr, flush=True)
             watch = RecorderWatch(client)          # subscribed from the start: discovery runs meanwhile
             client.wait_for_service(service, args.wait)
             note(wait_for_recorder(client, args.timeout, log=note, watch=watch, since=t0))
+        before = dict(watch.last) if watch is not None and watch.last is not None else None
         ok, message = client.trigger(service, timeout=args.timeout, wait_service=args.wait)
+        if ok and before is not None:
+            # success only for a cut the recorder took: a cut it ignored is a drop without a bag
+            recorded = recorder_verdict(watch, before)
     except TimeoutError as exc:
         print(f"amb-bench: {exc}", file=sys.stderr)
         return 2
     finally:
         client.close()
     print(f"success: {str(ok).lower()}\nmessage: {message}")
+    if recorded is not None:
+        taken, what = recorded
+        if not taken:
+            print(f"amb-bench: WARNING: the power was cut, but {what}", file=sys.stderr, flush=True)
+            return 1
+        print(f"amb-bench: {what}", file=sys.stderr, flush=True)
     return 0 if ok else 1
 
 # ---- up ------------------------------------------------------------------------------------------
@@ -522,7 +535,25 @@ def _side_by_side(args, domains: dict[str, int]) -> dict[str, str]:
     return bags
 
 
+#: daq_node.post_trigger_s's range: the demo's recording after the cut (0 there means "until stopped",
+#: which a demo that waits for the bag to close cannot use)
+AFTER_DROP_RANGE_S = (0.0, 3600.0)
+
+
+def check_after_drop(value: float) -> str | None:
+    """None if --after-drop ``value`` (sim s) is accepted, else the one-line reason."""
+    lo, hi = AFTER_DROP_RANGE_S
+    if not (math.isfinite(value) and lo < value <= hi):
+        return (f"amb-bench demo: --after-drop {value!r} is refused: accepted ({lo:g}, {hi:g}] s of sim time "
+                f"recorded after the cut")
+    return None
+
+
 def cmd_demo(args) -> int:
+    reason = check_after_drop(args.after_drop)
+    if reason:
+        print(reason, file=sys.stderr)
+        return 2
     if not _module_available("daq_node.node"):
         print("amb-bench demo: daq_node is not installed: the demo needs the DAQ node to record the bags "
               "(make setup installs it)", file=sys.stderr)
