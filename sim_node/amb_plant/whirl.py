@@ -15,14 +15,17 @@ rotor angle theta_r:
 and the window's class is
 
 * ``free``            c = 0 (no contact in the window),
-* ``bouncing``        0 < c < :data:`SUSTAINED_CONTACT` (intermittent impacts),
-* ``rolling contact`` c >= SUSTAINED_CONTACT and |lambda| < :data:`WHIRL_RATIO_MIN` (the journal
+* ``forward whirl``   c >= :data:`WHIRL_CONTACT` and lambda >= :data:`WHIRL_RATIO_MIN`,
+* ``backward whirl``  c >= WHIRL_CONTACT and lambda <= -WHIRL_RATIO_MIN,
+* ``rolling contact`` c >= :data:`SUSTAINED_CONTACT` and |lambda| < WHIRL_RATIO_MIN (the journal
   stays in one sector of the race, rolling or rubbing there),
-* ``forward whirl``   c >= SUSTAINED_CONTACT and lambda >= WHIRL_RATIO_MIN,
-* ``backward whirl``  c >= SUSTAINED_CONTACT and lambda <= -WHIRL_RATIO_MIN,
+* ``bouncing``        any other window with contact (intermittent impacts: c < WHIRL_CONTACT, or
+  WHIRL_CONTACT <= c < SUSTAINED_CONTACT without going round),
 
-i.e. a whirl is sustained contact while the orbit goes at least half way around the bearing in
-two rotor revolutions, and it is backward when the orbit's angular velocity opposes the spin.
+i.e. a whirl is contact for most of the window (brief separations allowed: a dry-friction
+backward whirl hops off the race now and then and keeps its lambda ~ -R_r/c_r) while the orbit
+goes at least half way around the bearing in two rotor revolutions, and it is backward when the
+orbit's angular velocity opposes the spin.
 
 The class of a whole drop (per catcher bearing) is ``backward whirl`` if it whirled backward for
 at least :data:`DROP_WHIRL_SHARE` of the time after its first contact, else ``forward whirl`` by
@@ -44,8 +47,12 @@ FORWARD = "forward whirl"
 BACKWARD = "backward whirl"
 WHIRL_CLASSES = (FREE, BOUNCING, ROLLING, FORWARD, BACKWARD)
 
-#: contact fraction of a window from which the contact counts as sustained
+#: contact fraction of a window from which the contact counts as sustained (rolling contact)
 SUSTAINED_CONTACT = 0.9
+#: contact fraction of a window from which an orbit going round (|lambda| >= WHIRL_RATIO_MIN) is a
+#: whirl: more than half the window on the race, so the journal's travel is rolling/rubbing on it
+#: and not flight across the clearance (a bounce across and back has lambda ~ 0 over two revolutions)
+WHIRL_CONTACT = 0.5
 #: |whirl ratio| from which sustained contact is a whirl (half an orbit in two revolutions)
 WHIRL_RATIO_MIN = 0.25
 #: window length in rotor revolutions
@@ -75,11 +82,9 @@ def classify_window(contact_fraction: float, whirl_ratio: float) -> str:
     """The class of one window from its contact fraction and whirl ratio (module docstring)."""
     if contact_fraction <= 0.0:
         return FREE
-    if contact_fraction < SUSTAINED_CONTACT:
-        return BOUNCING
-    if not math.isfinite(whirl_ratio) or abs(whirl_ratio) < WHIRL_RATIO_MIN:
-        return ROLLING
-    return FORWARD if whirl_ratio > 0.0 else BACKWARD
+    if contact_fraction >= WHIRL_CONTACT and math.isfinite(whirl_ratio) and abs(whirl_ratio) >= WHIRL_RATIO_MIN:
+        return FORWARD if whirl_ratio > 0.0 else BACKWARD
+    return ROLLING if contact_fraction >= SUSTAINED_CONTACT else BOUNCING
 
 
 def _wrap(angle):

@@ -54,6 +54,32 @@ def test_intermittent_contact_is_bouncing_and_no_contact_is_free():
     assert classify_orbit(*_orbit(0.1, 1.0, contact=lambda t: t < 0))["class"] == FREE
 
 
+def _hops(share, period=1e-3):
+    """Contact ``share`` of the time: the journal leaves the race for (1 - share) x ``period`` once
+    per period (brief separations of a whirl that hops)."""
+    return lambda t: np.mod(t, period) < share * period
+
+
+@pytest.mark.parametrize("ratio,share,kind", [(-47.0, 0.85, BACKWARD), (-47.0, 0.6, BACKWARD), (1.0, 0.85, FORWARD),
+                                              (0.0, 0.85, BOUNCING), (-47.0, 0.3, BOUNCING)])
+def test_a_whirl_with_brief_separations_is_classified_by_its_whirl_ratio(ratio, share, kind):
+    """The issue's case: a dry-friction backward whirl (lambda = -47 = -R_r/c_r) in contact 85 % of the
+    time (a 0.15 ms hop every 1 ms, 10 hops per revolution) is a backward whirl, window by window and
+    for the drop, and its whole record counts as time in backward whirl (what the campaign's rows
+    and whirl map carry). The constructed orbit's contact share and whirl ratio are the known
+    answer: each window's measured values match them. Contact without going round at 85 % stays
+    bouncing (not sustained enough for rolling contact), and mostly-flying impacts (30 %) are
+    bouncing whatever lambda is."""
+    out = classify_orbit(*_orbit(0.1, ratio, contact=_hops(share)))
+    windows = out["windows"][:-1]           # the last, partial window is cut anywhere in a hop cycle
+    np.testing.assert_allclose([w.contact_fraction for w in windows], share, atol=0.01)
+    np.testing.assert_allclose([w.whirl_ratio for w in windows], ratio, rtol=1e-6, atol=1e-9)
+    assert {w.kind for w in windows} == {kind}
+    assert out["class"] == kind
+    if kind in (BACKWARD, FORWARD):
+        assert out["time_s"][kind] == pytest.approx(0.1, abs=2 / RATE)
+
+
 def test_a_short_backward_whirl_after_bouncing_classifies_the_drop():
     """0.2 s of bouncing, then 0.05 s of backward whirl (20 % of the time after first contact,
     above the 10 % rule): the drop is a backward whirl and its time in backward whirl is

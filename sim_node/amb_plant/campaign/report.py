@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from ..whirl import BACKWARD, WHIRL_CLASSES  # noqa: E402
+from ..whirl import BACKWARD, WHIRL_CLASSES, WHIRL_CONTACT, WHIRL_RATIO_MIN  # noqa: E402
 
 #: (column, label, scale, unit) of the metrics the report shows when present
 METRICS = (
@@ -290,8 +290,9 @@ def _whirl_section(data, whirl_keys, out):
         plt.close(fig)
         lines += [f"Over `{keys[0]}` (x) and `{keys[1]}` (y), left journal; colour = share of drops classified "
                   "backward whirl, text = the most frequent class (criterion in `amb_plant/whirl.py`: a window "
-                  "of two revolutions is a whirl when contact is held for >= 90 % of it and the orbit travels "
-                  ">= 0.25 of the rotor's angle, backward when against the spin; a drop is a whirl when it "
+                  f"of two revolutions is a whirl when the journal touches for >= {100 * WHIRL_CONTACT:.0f} % of it "
+                  f"(brief separations allowed) and the orbit travels >= {WHIRL_RATIO_MIN:g} of the rotor's angle, "
+                  "backward when against the spin; a drop is a whirl when it "
                   "whirls >= 10 % of the time after its first contact).", "", "![whirl map](whirl_map.png)", ""]
     header = "| " + " | ".join(keys) + " | catcher | " + " | ".join(WHIRL_CLASSES) + " |"
     lines += [header, "|" + "---|" * (len(keys) + 1 + len(WHIRL_CLASSES))]
