@@ -8,8 +8,9 @@
 
 A run skips the drops already in DIR (content-hash keys) and writes each finished drop at once,
 so Ctrl-C, a crash or a killed worker loses only drops that were still running; the same command
-goes on from there. Exit codes: 0 done, 1 some drops failed (DIR/failed/), 2 bad spec or
-arguments, 3 engine unreachable, 130 interrupted.
+goes on from there; a DIR holding results that are not drops of the spec (another spec's, or
+this one's with other code) is refused. Exit codes: 0 done, 1 some drops failed (DIR/failed/),
+2 bad spec or arguments or a refused DIR, 3 engine unreachable, 130 interrupted.
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ from tqdm import tqdm
 from .engine import Engine, EngineError, TaskFailure
 from .spec import SpecError, load_spec
 from .store import ResultStore, StoreBusy
-from .task import code_version
+from .task import code_version, source_hash
 
 PROG = "amb-campaign"
 
@@ -111,6 +112,12 @@ def cmd_run(args) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
     try:
+        foreign = (store.finished_keys() | set(store.failed_keys())) - {t.key for t in unique}
+        if foreign:
+            _say(f"--out {args.out} is refused: it holds {len(foreign)} results that are not drops of {args.spec} "
+                 f"(another spec's, or this spec's run by other code than src:{source_hash()}); give a new "
+                 f"--out directory")
+            return 2
         store.compact()
         done = store.finished_keys()
         todo = [t for t in unique if t.key not in done or (args.save_histories and not store.has_history(t.key))]

@@ -31,7 +31,7 @@ from amb_params import ParameterError
 
 from ..streamed_drop import Duration
 from .sampling import SAMPLE_METHODS, full_factorial, sample_ranges
-from .task import make_task, resolve_parameters
+from .task import canonical_hash, make_task, resolve_parameters
 
 SPEC_KEYS = ("catcher", "seeds", "after_drop_s", "coast_down", "params_file", "set", "grid", "sample")
 COAST_DOWN_KEYS = ("until_hz", "max_s", "history_rate_hz")
@@ -87,12 +87,18 @@ class Campaign:
     resolved: tuple             # per point: (tree, params hash), from the loader
 
     def tasks(self, save_history=False):
-        """Every drop of the study: per point, per catcher, per seed."""
+        """Every drop of the study: per point, per catcher, per seed (a point equal to an earlier one
+        is a drop of its own: its ``repeat`` counts the earlier ones)."""
         out = []
+        seen: dict = {}
         for point, (tree, phash) in zip(self.points, self.resolved):
+            coords = canonical_hash([[k, v] for k, v in point.items()])
+            repeat = seen.get(coords, 0)
+            seen[coords] = repeat + 1
             for cb in self.catchers:
                 for seed in self.seeds:
-                    out.append(make_task(point, tree, phash, cb, seed, self.duration, save_history=save_history))
+                    out.append(make_task(point, tree, phash, cb, seed, self.duration, save_history=save_history,
+                                         repeat=repeat))
         return out
 
 

@@ -9,8 +9,9 @@
     DIR/.lock                 held (flock) by the driver while it runs
 
 Every file is written to a temporary name in the same directory, flushed to disk and renamed
-over its final name (``os.replace``, atomic on POSIX): a reader sees a whole row or none, never
-half of one. A finished drop is a part file before it is anything else, so a driver killed at
+over its final name (``os.replace``, atomic on POSIX), and the directory is flushed after the
+rename (so the new name survives a power loss, not only a crash): a reader sees a whole row or
+none, never half of one. A finished drop is a part file before it is anything else, so a driver killed at
 any instant loses at most the drops still running. :meth:`ResultStore.compact` folds the parts
 into results.parquet (again by atomic rename) and only then deletes them; rows are unique by
 task key (the last one written wins), so a part that survives a crash between the two steps is
@@ -44,9 +45,19 @@ def _atomic_write(path: Path, write) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _fsync_directory(path.parent)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _fsync_directory(directory: Path) -> None:
+    """Flush a directory's entries (a rename in it) to disk."""
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def table_from_rows(rows: list[dict]) -> pa.Table:

@@ -3,9 +3,11 @@
 A :class:`DropTask` carries everything a worker needs and nothing it must find on its own disk:
 the resolved parameter tree (the YAML mapping after the spec's ``set`` and the point's overrides,
 in the file's units), catcher, seed, duration, tolerance and method. Its :attr:`~DropTask.key`
-is a content hash of those inputs and of the physics source (:func:`source_hash`), so the same
-drop of the same code has the same key everywhere: a re-run finds it done, and dask never runs
-two copies of it at once.
+is a content hash of those inputs, of the point's coordinates (with the point's ``repeat``, the
+number of earlier points of the spec with the same coordinates: rounded samples that coincide
+are drops of their own, each with its row) and of the physics source (:func:`source_hash`), so
+the same drop of the same code has the same key everywhere: a re-run finds it done, and dask
+never runs two copies of it at once.
 
 :func:`run_task` returns ``{"row": ..., "history": ...}``: the row holds the campaign
 coordinates (one entry per grid / sampled key, named by the key), amb-drop's JSON summary
@@ -115,12 +117,13 @@ class DropTask:
     rtol: float | None = None
     method: str | None = None
     save_history: bool = False
+    repeat: int = 0             # earlier points of the spec with the same coordinates
 
     @property
     def key(self) -> str:
-        ident = {"params": self.params_hash, "catcher": self.catcher, "seed": self.seed,
-                 "duration": self.duration.as_dict(), "rtol": self.rtol, "method": self.method,
-                 "source": source_hash()}
+        ident = {"point": [[k, v] for k, v in self.point], "repeat": self.repeat, "params": self.params_hash,
+                 "catcher": self.catcher, "seed": self.seed, "duration": self.duration.as_dict(),
+                 "rtol": self.rtol, "method": self.method, "source": source_hash()}
         return "drop-" + canonical_hash(ident)
 
 
@@ -132,9 +135,10 @@ def resolve_parameters(params_file, overrides):
     return tree, canonical_hash(tree)
 
 
-def make_task(point, tree, params_hash, catcher, seed, duration, rtol=None, method=None, save_history=False):
+def make_task(point, tree, params_hash, catcher, seed, duration, rtol=None, method=None, save_history=False,
+              repeat=0):
     return DropTask(tuple(point.items()) if isinstance(point, dict) else tuple(point), tree, params_hash,
-                    catcher, int(seed), duration, rtol, method, save_history)
+                    catcher, int(seed), duration, rtol, method, save_history, int(repeat))
 
 
 @functools.lru_cache(maxsize=32)
