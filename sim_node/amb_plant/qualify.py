@@ -350,7 +350,7 @@ def _transient(plant, ctrl, params, duration, kind, model, progress=None) -> Tra
     k0 = int(round(plant.t / ts))
     ctrl.relay.restore()
     ctrl.law.reset(ctrl.static_current)
-    ctrl.amplifier.reset(np.zeros(4))          # the coils carry the bias only when the power returns
+    # the coil currents are what decayed while the power was off (CoilAmplifier): as in sim_node
     radius = np.empty(n)
     current = np.empty(n)
     contact = np.empty(n)

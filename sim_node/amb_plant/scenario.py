@@ -104,7 +104,7 @@ class EmbeddedController:
             self._pending.append(current)
             current = self._pending.pop(0) if len(self._pending) > self.delay_samples else np.zeros(4)
         if self.amplifier.active:
-            current = self.amplifier.drive(current, plant.amb_displacements())
+            current = self.amplifier.drive(current, plant.amb_displacements(), self.relay.zeta)
         plant.set_input(current, self.relay.zeta)
         return volts
 

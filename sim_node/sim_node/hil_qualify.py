@@ -47,9 +47,9 @@ class HilError(RuntimeError):
 class BenchClient:
     """An rclpy node that records truth/loop, truth/excitation and events, and sets sim_node parameters."""
 
-    def __init__(self, name="amb_qualify"):
+    def __init__(self, name="amb_qualify", domain_id=None):
         self.ctx = Context()
-        rclpy.init(context=self.ctx)
+        rclpy.init(context=self.ctx, **({} if domain_id is None else {"domain_id": int(domain_id)}))
         self.node = Node(name, namespace=lockstep.NAMESPACE, context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)

@@ -720,8 +720,10 @@ class SimNode:
             if k % 1000 == 0:
                 self._marks.append((k, time.monotonic()))
             if self.amplifier.active and all(math.isfinite(c) for c in self.current):
-                # the coils follow the held command at the rate the supply voltage allows
-                plant.set_input(self.amplifier.drive(self.current, plant.amb_displacements()), self.zeta)
+                # the coils follow the held command at the rate the supply voltage allows (and
+                # decay, L di/dt = -R i, while the power is off: the restore ramps from there)
+                plant.set_input(self.amplifier.drive(self.current, plant.amb_displacements(), self.zeta),
+                                self.zeta)
             where = self._record(k, volts)
             if injected is not None:
                 where[0].e[where[1]] = injected[0]

@@ -151,6 +151,13 @@ class CoilAmplifier:
     axis sets the pace; the back-EMF of the moving rotor is neglected): the current ramps toward
     i_cmd and the plant holds the ramp's mean over the sample (the same impulse to first order in
     the step), the ramp's end is where the next sample starts.
+
+    Power off (the axis' amplifier switch zeta = 0, the relay's cut): the supply is gone, the
+    coils follow no command and their current decays freely, L di/dt = -R i, by exp(-Ts / tau)
+    per sample, tau = L(x0) / R (ASSUMPTION: the inductance at the nominal gap; where the rotor
+    sits during the cut is neglected, like the back-EMF). When the power returns the current
+    ramps from what is left (about 0 after a few tau) at the rate above: the same in every
+    placement (amb-qualify's restore, sim_node's embedded and external placements).
     """
 
     def __init__(self, magnet: MagneticBearing, sample_time: float):
@@ -162,9 +169,16 @@ class CoilAmplifier:
     def reset(self, current) -> None:
         self.current = np.array(current, dtype=float)
 
-    def drive(self, command, magnet_displacement) -> np.ndarray:
+    @property
+    def decay_time_constant(self) -> float:
+        """tau = L(x0) / R (s) of a coil current with the power off (inf without resistance)."""
+        m = self.magnet
+        return m.inductance(m.air_gap) / m.coil_resistance if m.coil_resistance > 0 else math.inf
+
+    def drive(self, command, magnet_displacement, powered=None) -> np.ndarray:
         """Currents to hold over the next sample for commands ``command`` (A) at gaps from
-        ``magnet_displacement`` (m at the AMB planes, x1 y1 x2 y2)."""
+        ``magnet_displacement`` (m at the AMB planes, x1 y1 x2 y2); ``powered``: the four
+        amplifier switches zeta (1 on, 0 off; None = all on): an axis switched off decays."""
         command = np.asarray(command, dtype=float)
         if not self.active:
             self.current = command.copy()
@@ -172,8 +186,19 @@ class CoilAmplifier:
         m = self.magnet
         ts = self.sample_time
         held = np.empty(4)
+        tau = self.decay_time_constant
         for j in range(4):
             i0 = self.current[j]
+            if powered is not None and powered[j] == 0.0:
+                # no supply: L di/dt = -R i over the sample; hold the exponential's mean
+                if math.isinf(tau):
+                    end, mean = i0, i0
+                else:
+                    end = i0 * math.exp(-ts / tau)
+                    mean = (i0 - end) * tau / ts
+                self.current[j] = end
+                held[j] = mean
+                continue
             x = float(magnet_displacement[j])
             step = command[j] - i0
             # the coil whose current rises needs V_max - R I of headroom; the falling one is driven
