@@ -6,7 +6,20 @@ parameter, rcl_interfaces/SetParameters) and reads what the plant published -- `
 and ``truth/excitation`` (E) -- so controller_node, a controller of the user's on the HIL
 topics, or sim_node's embedded placement are measured alike. Per axis: a multisine (as
 amb-qualify's) from the next sample on, G_s = V'/E on its lines (:func:`amb_plant.qualify.estimate_lines`).
-The orbit is graded from truth/loop before any excitation. The restore test uses ``/amb/fail``
+The orbit is graded from truth/loop before any excitation.
+
+What the sweep depends on comes from the running bench, not from local files: the physics
+(sim_node's ``physics_file``/``physics_overrides``: clearance, probe sensitivity, air gap), the
+sample rate (``sample_rate_hz``) and the running speed (``truth/joint_states``, the rotor joint's
+velocity, averaged over the orbit window): after a drop the rotor turns slower than paper.yaml's
+200 Hz, and lines placed around the nominal speed would take the unbalance response as sensitivity.
+The rotor must be levitated (``plant_state`` says the power is on; a bench whose power is cut is
+refused: ``amb-bench restore`` first) and settled before the sweep: at least ``levitate_s`` of sim
+time after its last power-on, as the embedded run levitates before measuring, and the centre of
+the orbit (the per-revolution mean at each probe axis) steady within :data:`SETTLED_DRIFT_FRACTION`
+of the clearance over :data:`SETTLED_REVOLUTIONS` revolutions and within
+:data:`SETTLED_CENTRE_FRACTION` of the centre (the integrator has taken the weight again).
+The restore test uses ``/amb/fail``
 and ``/amb/restore``: power cut at the lowest orbit point, restored ``restore_after_s`` later.
 A lift-off from rest needs a rotor that does not spin, which the graph cannot make: not done here.
 """
@@ -28,16 +41,27 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from amb_params import ParameterError, load_parameters
+from amb_ros.rosparams import StartupError, load_physics
 from amb_plant.excitation import ExcitationError, check_amplitude, parse_request
 from amb_plant.qualify import (GUARD_FRACTION, ChannelResult, QualifyOptions, QualifyResult, analyse_transient,
                                estimate_lines, orbit_zone)
 from amb_ros import lockstep
 
 from .injection import EXCITATION_TOPIC
+
+
+#: settled: the per-revolution orbit centre moves less than this share of the clearance from one
+#: revolution to the next (the slow integrator mode after a restore: ~0.03 um per revolution)
+SETTLED_DRIFT_FRACTION = 2e-5
+#: ... and lies within this share of the clearance from the centre (the weight carried again)
+SETTLED_CENTRE_FRACTION = 0.002
+#: consecutive revolutions the centre must stay steady
+SETTLED_REVOLUTIONS = 4
 
 
 class HilError(RuntimeError):
@@ -62,6 +86,10 @@ class BenchClient:
         self.node.create_subscription(Float64MultiArray, EXCITATION_TOPIC, lambda m: self._rows(m, self.excitation),
                                       lockstep.TRUTH_QOS)
         self.node.create_subscription(String, lockstep.EVENTS_TOPIC, self._event, lockstep.EVENTS_QOS)
+        self.speeds: list[tuple[float, float]] = []       # (sim time s, rotor speed rad/s)
+        self.plant_state: dict | None = None
+        self.node.create_subscription(JointState, lockstep.JOINT_STATES_TOPIC, self._joints, lockstep.TRUTH_QOS)
+        self.node.create_subscription(String, lockstep.PLANT_STATE_TOPIC, self._state, lockstep.PLANT_STATE_QOS)
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -89,7 +117,25 @@ class BenchClient:
         with self.lock:
             self.events.append(e)
 
+    def _joints(self, msg):
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        with self.lock:
+            self.speeds.append((t, float(msg.velocity[0])))
+
+    def _state(self, msg):
+        try:
+            state = json.loads(msg.data)
+        except ValueError:
+            return
+        with self.lock:
+            self.plant_state = state
+
     # ---- queries ----------------------------------------------------------------------------
+    def speed(self, t_from, t_to):
+        """Rotor speeds (rad/s) the plant published for sim times in [t_from, t_to]."""
+        with self.lock:
+            return np.array([w for t, w in self.speeds if t_from <= t <= t_to])
+
     def loop_rows(self, k_from=0) -> np.ndarray:
         with self.lock:
             rows = np.concatenate(self.loop) if self.loop else np.zeros((0, 14))
@@ -214,9 +260,69 @@ def measure_channel_hil(client: BenchClient, params, axis, options, amplitude, a
     return ChannelResult(axis, f, gs, go, amplitude, max_radius_m=float(np.max(r)), repeatability=rep)
 
 
-def hil_qualify(params, options: QualifyOptions | None = None, client: BenchClient | None = None, timeout=600.0,
-                log=print) -> QualifyResult:
-    """Qualify whatever controller closes the running bench's loop (see module docstring)."""
+def bench_parameters(client: BenchClient):
+    """The physics the bench's sim_node runs (its ``physics_file`` and ``physics_overrides``)."""
+    values = {"physics_file": client.get_parameter("physics_file"),
+              "physics_overrides": list(client.get_parameter("physics_overrides") or [])}
+    try:
+        return load_physics(values), values
+    except StartupError as exc:
+        raise HilError(f"the bench's physics ({values}) cannot be loaded here: {exc}") from None
+
+
+def require_power_on(client: BenchClient, timeout: float) -> dict:
+    """The plant's latched state; HilError when the amplifier power is off (a rotor not levitated)."""
+    state = client.wait(lambda: client.plant_state, timeout, "the plant's state (plant_state)")
+    if state.get("power") != "on":
+        cut = state.get("last", {}).get(state.get("kind"), {})
+        raise HilError(f"the rotor is not levitated: the amplifier power is off since t={cut.get('t', math.nan):.6f} s "
+                       f"({state.get('kind')}); run amb-bench restore first")
+    return state
+
+
+def running_speed(client: BenchClient, t_from: float, t_to: float, timeout: float) -> float:
+    """Mean rotor speed (Hz) the plant published over sim times [t_from, t_to]."""
+    def got():
+        w = client.speed(t_from, math.inf)
+        return w if w.size and client.speed(t_to, math.inf).size else None
+    client.wait(got, timeout, f"the rotor speed (truth/joint_states) up to t = {t_to:.4f} s")
+    return float(np.mean(client.speed(t_from, t_to))) / (2 * math.pi)
+
+
+def wait_settled(client: BenchClient, params, k_from: int, rev: int, ts: float, timeout: float):
+    """First sample k after which the orbit centre is steady and centred (module docstring), from k_from on.
+
+    Returns (k, drift m, offset m)."""
+    c = params.radial_clearance
+    need = (SETTLED_REVOLUTIONS + 1) * rev
+    deadline = time.monotonic() + timeout
+    k = k_from
+    drift = offset = math.nan
+    while True:
+        rows = client.loop_rows(k)
+        while rows.shape[0] >= need:
+            _, d = _radius(rows[:need, 2:6], params)
+            centres = d.reshape(SETTLED_REVOLUTIONS + 1, rev, 4).mean(axis=1)
+            drift = float(np.max(np.abs(np.diff(centres, axis=0))))
+            offset = float(np.max(np.abs(centres)))
+            if drift <= SETTLED_DRIFT_FRACTION * c and offset <= SETTLED_CENTRE_FRACTION * c:
+                return int(rows[need - 1, 1]) + 1, drift, offset
+            rows = rows[rev:]
+            k += rev
+        if time.monotonic() > deadline:
+            raise HilError(f"the levitated rotor did not settle within {timeout:g} s (wall): its orbit centre moves "
+                           f"or sits off centre (last: drift {drift * 1e6:.2f} um per revolution, offset "
+                           f"{offset * 1e6:.2f} um; settled: <= {SETTLED_DRIFT_FRACTION * c * 1e6:.2f} um and "
+                           f"<= {SETTLED_CENTRE_FRACTION * c * 1e6:.2f} um)")
+        time.sleep(0.1)
+
+
+def hil_qualify(params=None, options: QualifyOptions | None = None, client: BenchClient | None = None,
+                timeout=600.0, log=print) -> QualifyResult:
+    """Qualify whatever controller closes the running bench's loop (see module docstring).
+
+    ``params``: what the caller believes the bench runs; the bench's own physics are used (a
+    difference is logged)."""
     options = options or QualifyOptions(liftoff=False)
     own = client is None
     client = client or BenchClient()
@@ -226,30 +332,48 @@ def hil_qualify(params, options: QualifyOptions | None = None, client: BenchClie
         placement = client.get_parameter("controller_placement")
         ts = 1.0 / rate
         options.validated(ts)
+        bench, source = bench_parameters(client)
+        if params is not None and params.raw != bench.raw:
+            log(f"the bench runs its own physics (physics_file {source['physics_file'] or 'paper.yaml'!r}, "
+                f"overrides {source['physics_overrides']}): the local --params/--set are not used")
+        params = bench
         if options.amplitude_V is not None:
             check_amplitude("probe", options.amplitude_V, params, 0.0)
+        require_power_on(client, timeout)
         ok, message = client.trigger("restore", timeout)
         if not ok:
             raise HilError(f"the rotor is not levitated: {message}")
+        state = require_power_on(client, timeout)
         log(f"bench levitated ({message}); placement {placement}, {rate:g} Hz")
+        powered = state.get("last", {}).get("restore") or state.get("session") or {"t": 0.0}
+        k_on = int(math.ceil(float(powered.get("t", 0.0)) / ts - 1e-9))
+        k_min = max(client.last_k() + 1, k_on + int(round(options.levitate_s / ts)))
+        t_probe = (max(client.last_k(), k_on) + 1) * ts
+        speed_hz = running_speed(client, t_probe, t_probe + 0.005, timeout)
+        rev = max(1, int(round(rate / speed_hz))) if speed_hz > 1.0 else max(1, int(round(0.005 * rate)))
+        k_settled, drift, offset = wait_settled(client, params, k_min, rev, ts, timeout)
+        log(f"settled from t = {k_settled * ts:.4f} s ({(k_settled - k_on) * ts * 1e3:.0f} ms after power-on): "
+            f"orbit centre within {offset * 1e6:.2f} um, drift {drift * 1e6:.3f} um per revolution")
         c = params.radial_clearance
         result = QualifyResult(f"the controller on the bench's loop (sim_node placement: {placement})", params, options,
                                clearance_m=c, stability="unknown (measured over the loop)")
-        k_start = client.last_k() + 1
+        k_start = max(k_settled, client.last_k() + 1)
         n_orb = max(1, int(round(options.orbit_s / ts)))
         rows = client.wait(lambda: (lambda r: r if r.shape[0] >= n_orb else None)(client.loop_rows(k_start)),
                            timeout, "the levitated orbit's samples")[:n_orb]
+        speed_hz = running_speed(client, k_start * ts, (k_start + n_orb - 1) * ts, timeout)
         r, d = _radius(rows[:, 2:6], params)
         radius = float(np.max(r))
         result.orbit_xy = d
         result.orbit = {"radius_m": radius, "fraction_of_clearance": radius / c, "zone": orbit_zone(radius, c),
-                        "speed_hz": params.rotor.spin_speed / (2 * math.pi), "window_s": options.orbit_s}
-        log(f"levitated orbit: {radius * 1e6:.1f} um = {radius / c:.3f} x clearance, zone {result.orbit['zone']}")
+                        "speed_hz": speed_hz, "window_s": options.orbit_s}
+        log(f"levitated orbit at {speed_hz:.4f} Hz (measured): {radius * 1e6:.1f} um = {radius / c:.3f} x clearance, "
+            f"zone {result.orbit['zone']}")
         amplitude, note = check_amplitude("probe", options.amplitude_V, params, radius)
         if note:
             result.notes.append(note)
             log(note)
-        avoid = params.rotor.spin_speed / (2 * math.pi)
+        avoid = speed_hz
         for axis in options.channels:
             w0 = time.perf_counter()
             res = measure_channel_hil(client, params, axis, options, amplitude, avoid, ts, timeout, log)

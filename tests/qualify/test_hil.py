@@ -125,3 +125,61 @@ def test_a_bad_controller_file_stops_the_node_with_exit_2_and_one_line(tmp_path,
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2, p.stderr
     assert len(lines) == 1 and lines[0].startswith(f"{section}: controller file {path}: {expected}"), lines
+
+
+def test_hil_after_a_drop_and_restore_grades_as_the_embedded_loop_at_the_benchs_speed(params, domain, observer,
+                                                                                      start_bench, tmp_path):
+    """The issue's sequence with the user's commands: `amb-bench fail` (a real drop: 50 ms on the catcher
+    bearings, the rotor slows down), `amb-bench qualify` while the power is off is refused (one line, exit
+    3), `amb-bench restore`, `amb-bench qualify`: the lines sit around the speed the bench measures (which
+    the observer's own truth rows confirm, below 200 Hz), and G_s equals the embedded measurement of
+    the same request at that speed -- the sweep starts from a settled rotor (re-centred, integrator
+    holding the weight). Tolerance: the two runs differ only by the unbalance phase at the start of the
+    excitation; with the speed off a bin by < 0.1 % of a line spacing its leakage is < 0.5 % of a line
+    (measured: the embedded-vs-HIL difference on a fresh bench is < 0.1 %). Before the fix the lines
+    were placed around 200 Hz and the grade after a drop was B-D."""
+    start_bench({"sim_node.startup_subscribers": 0})
+    env = {**os.environ, **domain.env()}
+
+    def bench_cmd(*args):
+        return subprocess.run([sys.executable, "-m", "sim_node.bringup", *args], env=env, capture_output=True,
+                              text=True, timeout=1200)
+    run = bench_cmd("restore")
+    assert run.returncode == 0, run.stdout + run.stderr
+    run = bench_cmd("fail", "--no-recorder-wait")
+    assert run.returncode == 0 and "power cut at t=" in run.stdout, run.stdout + run.stderr
+    t_cut = float(run.stdout.split("power cut at t=")[1].split()[0])
+    observer.wait_sim_time(t_cut + 0.05)
+    run = bench_cmd("qualify", *FEW, "--no-restore", "--timeout", "600")
+    assert run.returncode == 3, run.stderr
+    assert run.stderr.strip().splitlines()[-1].startswith("amb-bench qualify: the rotor is not levitated: the "
+                                                          "amplifier power is off"), run.stderr
+    run = bench_cmd("restore")
+    assert run.returncode == 0, run.stdout + run.stderr
+    out = tmp_path / "hil.json"
+    run = bench_cmd("qualify", *FEW[:-4], "--periods", "2", "--settle-periods", "1", "--json", str(out),
+                    "--no-restore", "--timeout", "600")
+    assert run.returncode == 0, run.stderr[-3000:]
+    hil = json.loads(out.read_text())
+    speed = hil["orbit"]["speed_hz"]
+    rows = observer.rows()
+    from amb_plant.truth import COLUMN
+    after = rows[rows[:, COLUMN["t"]] > t_cut + 0.05]
+    seen_hz = after[:, COLUMN["rotor_speed"]] / (2 * np.pi)
+    assert speed == pytest.approx(float(np.median(seen_hz)), rel=1e-4)
+    assert speed < 199.9                                     # the drop's friction slowed the rotor
+    resp = hil["response"]["x1"]
+    f = np.array(resp["f_hz"])
+    g = np.array(resp["gs_abs"]) * np.exp(1j * np.radians(resp["gs_deg"]))
+    emb = qualify(params.with_overrides({"rotor.spin_speed_hz": speed}), None, QualifyOptions(
+        channels=("x1",), resolution_hz=50, f_min_hz=50, f_max_hz=2000, periods=2, settle_periods=1, liftoff=False,
+        restore=False, amplitude_V=hil["sensitivity"]["x1"]["excitation_peak_V"], levitate_s=0.05,
+        orbit_s=0.005)).sensitivity["x1"]
+    np.testing.assert_allclose(f, emb.f_hz, rtol=1e-12)
+    with open("/tmp/qualhil_diag.txt", "a") as fd:
+        print("HIL vs embedded: rel diff", np.round(np.abs(g / emb.g_s - 1), 4).tolist(), "rep",
+              hil["sensitivity"]["x1"]["repeatability"], emb.repeatability, "peaks", hil["sensitivity"]["x1"]["peak"],
+              emb.peak, "speed", speed, "speed spread", float(np.ptp(seen_hz)), run.stderr, file=fd)
+    np.testing.assert_allclose(g, emb.g_s, rtol=5e-3)
+    assert hil["sensitivity"]["x1"]["zone"] == emb.zone == "A"
+    assert hil["sensitivity"]["x1"]["peak"] == pytest.approx(emb.peak, rel=5e-3)
