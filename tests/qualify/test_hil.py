@@ -134,10 +134,13 @@ def test_hil_after_a_drop_and_restore_grades_as_the_embedded_loop_at_the_benchs_
     3), `amb-bench restore`, `amb-bench qualify`: the lines sit around the speed the bench measures (which
     the observer's own truth rows confirm, below 200 Hz), and G_s equals the embedded measurement of
     the same request at that speed -- the sweep starts from a settled rotor (re-centred, integrator
-    holding the weight). Tolerance: the two runs differ only by the unbalance phase at the start of the
-    excitation; with the speed off a bin by < 0.1 % of a line spacing its leakage is < 0.5 % of a line
-    (measured: the embedded-vs-HIL difference on a fresh bench is < 0.1 %). Before the fix the lines
-    were placed around 200 Hz and the grade after a drop was B-D."""
+    holding the weight). Tolerance: each run repeats from one period to the next within 1e-4 (measured
+    7e-5), so what differs is the start: the unbalance phase at the excitation's start (the running
+    speed is off a bin by < 0.1 % of a line spacing, so its leakage into the neighbouring kept line
+    depends on that phase) and what is left of the slow integrator mode after the restore, which leaks
+    as 1/f: measured 0.27-0.46 % on the three lowest lines (50-150 Hz), < 0.15 % above (limits 1 %
+    and 0.3 %), the peak within 0.5 %. Before the fix the lines were placed around 200 Hz and the grade
+    after a drop was B-D; a bench whose power was cut was silently restored and measured at once."""
     start_bench({"sim_node.startup_subscribers": 0})
     env = {**os.environ, **domain.env()}
 
@@ -176,10 +179,8 @@ def test_hil_after_a_drop_and_restore_grades_as_the_embedded_loop_at_the_benchs_
         restore=False, amplitude_V=hil["sensitivity"]["x1"]["excitation_peak_V"], levitate_s=0.05,
         orbit_s=0.005)).sensitivity["x1"]
     np.testing.assert_allclose(f, emb.f_hz, rtol=1e-12)
-    with open("/tmp/qualhil_diag.txt", "a") as fd:
-        print("HIL vs embedded: rel diff", np.round(np.abs(g / emb.g_s - 1), 4).tolist(), "rep",
-              hil["sensitivity"]["x1"]["repeatability"], emb.repeatability, "peaks", hil["sensitivity"]["x1"]["peak"],
-              emb.peak, "speed", speed, "speed spread", float(np.ptp(seen_hz)), run.stderr, file=fd)
-    np.testing.assert_allclose(g, emb.g_s, rtol=5e-3)
+    assert hil["sensitivity"]["x1"]["repeatability"] < 1e-3        # the measurement itself repeats
+    np.testing.assert_allclose(g[:3], emb.g_s[:3], rtol=1e-2)
+    np.testing.assert_allclose(g[3:], emb.g_s[3:], rtol=3e-3)
     assert hil["sensitivity"]["x1"]["zone"] == emb.zone == "A"
     assert hil["sensitivity"]["x1"]["peak"] == pytest.approx(emb.peak, rel=5e-3)
