@@ -471,8 +471,9 @@ def add_qualify_parser(sub):
     """The ``qualify`` subcommand of amb-bench (its options mirror amb-qualify's)."""
     q = sub.add_parser("qualify", help="ISO 14839-3 sensitivity and ISO 14839-2 orbit of the running bench's "
                        "controller (HIL), restore test; report")
-    q.add_argument("--params", help="physics parameters YAML the bench runs (default: amb_params/paper.yaml)")
-    q.add_argument("--set", action="append", metavar="KEY=VALUE", help="paper.yaml override the bench runs with")
+    q.add_argument("--params", help="physics parameters YAML you expect the bench to run (checked for bad input; "
+                   "the measurement uses the bench's own physics, speed and rate, and says when they differ)")
+    q.add_argument("--set", action="append", metavar="KEY=VALUE", help="paper.yaml override, as --params")
     q.add_argument("--channels", default="x1,y1,x2,y2")
     q.add_argument("--json", metavar="PATH")
     q.add_argument("--report", metavar="DIR")

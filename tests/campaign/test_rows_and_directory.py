@@ -4,7 +4,6 @@ import os
 from pathlib import Path
 
 import pyarrow.parquet as pq
-import pytest
 import yaml
 
 from amb_plant.campaign import store as store_module
