@@ -147,9 +147,10 @@ def test_hil_after_a_drop_and_restore_grades_as_the_embedded_loop_at_the_benchs_
     def bench_cmd(*args):
         return subprocess.run([sys.executable, "-m", "sim_node.bringup", *args], env=env, capture_output=True,
                               text=True, timeout=1200)
-    run = bench_cmd("restore")
+    slow = ("--wait", "600", "--timeout", "600")                  # a loaded machine: the first service answer
+    run = bench_cmd("restore", *slow)
     assert run.returncode == 0, run.stdout + run.stderr
-    run = bench_cmd("fail", "--no-recorder-wait")
+    run = bench_cmd("fail", "--no-recorder-wait", *slow)
     assert run.returncode == 0 and "power cut at t=" in run.stdout, run.stdout + run.stderr
     t_cut = float(run.stdout.split("power cut at t=")[1].split()[0])
     observer.wait_sim_time(t_cut + 0.05)
@@ -157,7 +158,7 @@ def test_hil_after_a_drop_and_restore_grades_as_the_embedded_loop_at_the_benchs_
     assert run.returncode == 3, run.stderr
     assert run.stderr.strip().splitlines()[-1].startswith("amb-bench qualify: the rotor is not levitated: the "
                                                           "amplifier power is off"), run.stderr
-    run = bench_cmd("restore")
+    run = bench_cmd("restore", *slow)
     assert run.returncode == 0, run.stdout + run.stderr
     out = tmp_path / "hil.json"
     run = bench_cmd("qualify", *FEW[:-4], "--periods", "2", "--settle-periods", "1", "--json", str(out),
