@@ -25,6 +25,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- no rosdep key: mcap, mcap-ros2-support, rosbags, foxglove-sdk (pip, requirements-ros.txt) -->
   <!-- not in rosdep as system packages on every platform: installed from PyPI (requirements.txt) -->
   <!-- mcap, rosbags, zstandard -->

@@ -5,12 +5,13 @@ package_name = "daq_node"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name, "amb_daq"],
+    packages=[package_name, "amb_daq", "amb_daq.calibrate"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
-    install_requires=["setuptools", "numpy", "PyYAML", "mcap", "rosbags", "zstandard", "matplotlib", "foxglove-sdk"],
+    install_requires=["setuptools", "numpy", "PyYAML", "mcap", "rosbags", "zstandard", "matplotlib", "foxglove-sdk",
+                      "scipy", "tqdm"],
     zip_safe=False,
     maintainer="AMB bench developers",
     maintainer_email="bench@example.invalid",
@@ -24,6 +25,7 @@ setup(
             "foxglove_bridge = daq_node.foxglove_bridge:main",
             "amb-analyze = amb_daq.report:main",
             "amb-bag-repair = amb_daq.repair:main",
+            "amb-calibrate = amb_daq.calibrate.cli:main",
         ],
     },
 )
