@@ -16,7 +16,7 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     install_requires=["setuptools", "numpy", "numba", "PyYAML", "tqdm", "scipy", "matplotlib", "dask", "distributed",
-                      "pyarrow"],
+                      "pyarrow", "SALib"],
     zip_safe=False,
     maintainer="AMB bench developers",
     maintainer_email="bench@example.invalid",

@@ -29,7 +29,7 @@ ROS_PACKAGES = {"rclpy", "std_msgs", "std_srvs", "sensor_msgs", "geometry_msgs",
 # import name -> PyPI distribution, for modules without a rosdep key
 PIP_ONLY = {"numba": "numba", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support", "rosbags": "rosbags",
             "dask": "dask", "distributed": "distributed", "pyarrow": "pyarrow", "foxglove": "foxglove-sdk",
-            "websockets": "websockets", "control": "control"}
+            "websockets": "websockets", "control": "control", "SALib": "SALib"}
 
 
 def _packages():

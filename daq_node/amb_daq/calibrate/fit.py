@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,9 +65,13 @@ class FitKey:
 
 
 def sobol_points(n: int, d: int, box, seed: int) -> np.ndarray:
-    """``n`` scrambled Sobol points in ``box`` ((d, 2) unit-cube bounds)."""
+    """``n`` scrambled Sobol points in ``box`` ((d, 2) unit-cube bounds). Any ``n`` is accepted:
+    a power of two keeps the sequence's balance, others are its first ``n`` points (still
+    space-filling, scipy warns of the lost balance; the warning is silenced here)."""
     box = np.asarray(box, dtype=float)
-    u = qmc.Sobol(d=d, scramble=True, rng=np.random.default_rng(seed)).random(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        u = qmc.Sobol(d=d, scramble=True, rng=np.random.default_rng(seed)).random(n)
     return box[:, 0] + u * (box[:, 1] - box[:, 0])
 
 
@@ -127,8 +132,7 @@ def fit_once(x, medians, target, sigma, rng_seed=0) -> FitResult | None:
         u = np.atleast_2d(u)
         return sum(((surfaces[f](u) - target[f]) / sigma[f]) ** 2 for f in use)
 
-    cand = qmc.Sobol(d=d, scramble=True, rng=np.random.default_rng(rng_seed)).random(SEARCH_POINTS)
-    cand = np.vstack((cand, x))
+    cand = np.vstack((sobol_points(SEARCH_POINTS, d, [[0.0, 1.0]] * d, rng_seed), x))
     start = cand[int(np.argmin(chi2(cand)))]
     res = optimize.minimize(lambda u: float(chi2(u)[0]), start, method="L-BFGS-B", bounds=[(0.0, 1.0)] * d)
     best = res.x if res.fun <= float(chi2(start)[0]) else start

@@ -8,7 +8,8 @@
     grid:                            # full factorial over paper.yaml keys
       contact.mu_dynamic: [0.05, 0.1]
     sample:                          # optional: points drawn inside ranges (times the grid)
-      method: lhs                    # lhs (Latin hypercube) or random
+      method: lhs                    # lhs (Latin hypercube), random, or sobol (Sobol indices:
+                                     # n a power of two, n (d + 2) points, no grid beside it)
       n: 16
       seed: 1
       ranges: {rotor.unbalance_eccentricity_mm: [0.002, 0.012]}
@@ -242,6 +243,13 @@ def _check_sample(sample, params_file, fixed, grid):
     if method not in SAMPLE_METHODS:
         raise SpecError(f"sample.method = {method!r} is not accepted: choose {' or '.join(SAMPLE_METHODS)}")
     n = _whole("sample.n", sample["n"], 1)
+    if method == "sobol":
+        if grid:
+            raise SpecError("sample.method = 'sobol' cannot be combined with a grid: the Sobol indices need the "
+                            "design alone (put the grid keys in set, or in sample.ranges)")
+        if n & (n - 1):
+            raise SpecError(f"sample.n = {n} is not accepted for sample.method sobol: a power of two (base N of "
+                            "the Saltelli design, which has N (d + 2) points)")
     seed = _whole("sample.seed", sample.get("seed", 0), 0)
     ranges = sample["ranges"]
     if not isinstance(ranges, dict):
@@ -273,6 +281,9 @@ def _check_sample(sample, params_file, fixed, grid):
             except ParameterError as exc:
                 raise SpecError(f"{entry}[{i}]: {exc}") from None
         if isinstance(current, int) and all(isinstance(v, int) for v in rng):
+            if method == "sobol":
+                raise SpecError(f"{entry}: {key} is a whole number; the Sobol design needs continuous keys "
+                                "(rounding breaks its pairs of points)")
             integer_keys.add(key)
         checked[key] = (low, high)
     return sample_ranges(checked, n, method, seed, integer_keys), list(checked)
