@@ -11,8 +11,10 @@ statistics and on a smooth response surface:
    from their differences). Round one covers the whole box; every further round the box of the
    previous interval widened by half its width on each side.
 2. **Statistic.** Per point and figure the **median over seeds** (robust to a seed whose race
-   lost and regained sync), and the seed scatter s_f = 1.4826 MAD over seeds, pooled over the
-   points by their median.
+   lost and regained sync), and the seed scatter s_f: the standard deviation over seeds
+   (ddof 1), pooled over the points (root of the mean variance). Not a robust scatter on
+   purpose: one recorded drop is one draw *with* its jumps, and with a few seeds 1.4826 MAD
+   underestimates the spread (it gave intervals that missed the value in the recovery test).
 3. **Response surface.** Per figure a least-squares polynomial in the parameters (scaled to
    [0, 1]) through the medians: quadratic with its cross terms when the points are at least
    the terms + 2, else linear.
@@ -20,7 +22,7 @@ statistics and on a smooth response surface:
    sigma_f^2 = u_f^2 + (1.2533 s_f)^2 / n_seeds (the standard error of a median), where u_f is
    the target's standard uncertainty from a targets file, or s_f itself for a recording (one
    recorded drop is one draw of the ensemble around its median).
-5. **Minimum** of chi^2 over the box: the best of 4096 Sobol points, polished by
+5. **Minimum** of chi^2 over the box: the best of 512 x 2^(d-1) Sobol points, polished by
    :func:`scipy.optimize.minimize` (L-BFGS-B, bounded).
 6. **Uncertainty** by bootstrap: each of ``n_boot`` resamples draws the seeds with replacement
    (the same draw at every point), and the targets from their uncertainty (y_f + u_f z,
@@ -43,10 +45,9 @@ import numpy as np
 from scipy import optimize
 from scipy.stats import qmc
 
-#: 1.4826 MAD = sigma of a normal sample; sqrt(pi/2) sigma / sqrt(n) = the standard error of a median
-MAD_TO_SIGMA = 1.4826
+#: sqrt(pi/2) sigma / sqrt(n) = the standard error of a median (normal sample)
 MEDIAN_SE = math.sqrt(math.pi / 2)
-SEARCH_POINTS = 4096
+SEARCH_POINTS = 512         # per parameter doubling (fit_once): the surfaces are cheap polynomials
 
 
 @dataclass(frozen=True)
@@ -102,13 +103,12 @@ class Surface:
 
 
 def seed_scatter(values: np.ndarray) -> np.ndarray:
-    """Pooled seed scatter s_f: per point 1.4826 MAD over seeds, median over the points.
-
-    ``values``: (points, seeds, figures)."""
-    with np.errstate(all="ignore"):
-        med = np.nanmedian(values, axis=1, keepdims=True)
-        mad = np.nanmedian(np.abs(values - med), axis=1)
-        return MAD_TO_SIGMA * np.nanmedian(mad, axis=0)
+    """Pooled seed scatter s_f (module docstring, 2.): sqrt of the mean over points of the
+    variance over seeds (ddof 1). ``values``: (points, seeds, figures)."""
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # a figure absent at every point: nan
+        var = np.nanvar(values, axis=1, ddof=1)
+        return np.sqrt(np.nanmean(var, axis=0))
 
 
 @dataclass
@@ -132,7 +132,7 @@ def fit_once(x, medians, target, sigma, rng_seed=0) -> FitResult | None:
         u = np.atleast_2d(u)
         return sum(((surfaces[f](u) - target[f]) / sigma[f]) ** 2 for f in use)
 
-    cand = np.vstack((sobol_points(SEARCH_POINTS, d, [[0.0, 1.0]] * d, rng_seed), x))
+    cand = np.vstack((sobol_points(SEARCH_POINTS * 2 ** (d - 1), d, [[0.0, 1.0]] * d, rng_seed), x))
     start = cand[int(np.argmin(chi2(cand)))]
     res = optimize.minimize(lambda u: float(chi2(u)[0]), start, method="L-BFGS-B", bounds=[(0.0, 1.0)] * d)
     best = res.x if res.fun <= float(chi2(start)[0]) else start

@@ -64,9 +64,11 @@ def run_points(engine, points, keys, catcher, seeds, after_drop_s, instruments, 
 
 
 def calibrate(engine, targets, keys, catcher, seeds, after_drop_s, points=8, rounds=2, n_boot=200,
-              params_file=None, rng_seed=0, progress=True, say=print) -> dict:
+              params_file=None, rng_seed=0, progress=True, say=None) -> dict:
     """The calibration (module docstring); returns the result mapping calibration.json holds,
-    with the model's traces at the fit under ``_model_traces``."""
+    with the model's traces at the fit under ``_model_traces``. ``say(text)`` reports each round
+    (default: a line on stderr above the progress bar)."""
+    say = say or (lambda text: tqdm.write(text, file=sys.stderr))
     d = len(keys)
     target = np.array([targets.figures.get(n, (math.nan, None))[0] for n in FIGURE_NAMES], dtype=float)
     target_sigma = [targets.figures.get(n, (math.nan, None))[1] for n in FIGURE_NAMES]
@@ -98,7 +100,7 @@ def calibrate(engine, targets, keys, catcher, seeds, after_drop_s, points=8, rou
                         "fitted": {k.key: float(k.from_unit(best.unit[j])) for j, k in enumerate(keys)},
                         "ci95": {k.key: [float(k.from_unit(lo[j])), float(k.from_unit(hi[j]))]
                                  for j, k in enumerate(keys)}, "chi2_surface": best.chi2})
-        bar.write(f"amb-calibrate: round {r + 1}: " + ", ".join(
+        say(f"amb-calibrate: round {r + 1}: " + ", ".join(
             f"{k.key} = {k.from_unit(best.unit[j]):.4g} [{k.from_unit(lo[j]):.4g}, {k.from_unit(hi[j]):.4g}]"
             for j, k in enumerate(keys)))
         w = np.maximum(hi - lo, 0.1)
