@@ -37,10 +37,10 @@ from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Message, 
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 from mcap.stream_reader import get_chunk_data_stream
 
+from .bagcheck import MAGIC, repairable_reason
+from .bagcheck import mcap_file as _mcap_file
+from .bagcheck import mcap_is_complete as _is_complete
 from .bagmeta import AMB_METADATA, TopicInfo, bag_metadata, dump_yaml, write_metadata_yaml
-
-MAGIC = b"\x89MCAP0\r\n"
-
 
 @dataclass
 class RepairReport:
@@ -58,16 +58,6 @@ class RepairReport:
         return (f"{self.path}: recovered {self.message_count} messages in {self.chunks} chunks, "
                 f"dropped {self.bytes_dropped} bytes of torn tail; summary, footer and metadata.yaml "
                 f"rebuilt")
-
-
-def _mcap_file(bag_dir: Path) -> Path:
-    p = bag_dir / f"{bag_dir.name}_0.mcap"
-    if p.exists():
-        return p
-    files = sorted(bag_dir.glob("*.mcap"))
-    if len(files) != 1:
-        raise FileNotFoundError(f"{bag_dir}: expected one .mcap file, found {len(files)}")
-    return files[0]
 
 
 @dataclass
@@ -102,19 +92,6 @@ def _parse_chunk(chunk: Chunk):
         else:
             stream.read(n)
     return schemas, channels, messages
-
-
-def _is_complete(path: Path) -> bool:
-    size = path.stat().st_size
-    if size < 2 * len(MAGIC) + 29:
-        return False
-    with open(path, "rb") as f:
-        f.seek(size - len(MAGIC))
-        if f.read(len(MAGIC)) != MAGIC:
-            return False
-        f.seek(size - len(MAGIC) - 29)
-        rec = f.read(29)
-    return rec[0] == Opcode.FOOTER
 
 
 def _scan(path: Path):
@@ -181,6 +158,9 @@ def _message_index_records(ci: _ChunkInfo) -> bytes:
 def repair_bag(bag_dir, backup: bool = True) -> RepairReport:
     """Make ``bag_dir`` a complete, readable bag (see the module docstring)."""
     bag_dir = Path(bag_dir)
+    why = repairable_reason(bag_dir)
+    if why:
+        raise ValueError(why)
     path = _mcap_file(bag_dir)
     try:
         (bag_dir / ".space_reserve").unlink()      # the dead recorder's disk reserve
@@ -354,6 +334,11 @@ def main(argv=None) -> int:
     ap.add_argument("bags", nargs="+", help="bag directories (bags/<run>)")
     ap.add_argument("--no-backup", action="store_true", help="do not keep <run>_0.mcap.orig")
     args = ap.parse_args(argv)
+    for b in args.bags:                  # every bag checked before any is touched
+        why = repairable_reason(b)
+        if why:
+            print(f"amb-bag-repair: {why}", file=sys.stderr)
+            return 2
     rc = 0
     for b in args.bags:
         try:

@@ -28,10 +28,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from rosbags.highlevel import AnyReaderError
 
 from amb_params import load_parameters
+from amb_params.paths import unwritable
 
 from . import metrics as M
+from .bagcheck import unreadable_reason
 from .bagread import load_run, window_coverage
 
 CB = "left"
@@ -368,11 +371,29 @@ def _clean(o):
     return o
 
 
+def report_dir(bags, out=None) -> Path:
+    """The report directory: ``out``, else ``<first bag>/report`` (``report_vs_<second>`` for two)."""
+    bags = [Path(b) for b in bags]
+    return Path(out) if out else bags[0] / ("report" if len(bags) == 1 else f"report_vs_{bags[1].name}")
+
+
+def refusal(bags, out=None) -> str | None:
+    """The one line refusing the command before anything is read or written, or None."""
+    for option, b in zip(("bag", "--compare"), bags):
+        why = unreadable_reason(b)
+        if why:
+            return f"{option} {str(b)!r}: {why}"
+    target = report_dir(bags, out)
+    why = unwritable(target, kind="dir")
+    if why:
+        return f"--out {str(target)!r}: the report cannot be written: {why}"
+    return None
+
+
 def analyze(bags, out=None, progress=print) -> dict:
     """Load the bags, compute the metrics, write figures and summaries; returns the summary."""
     bags = [Path(b) for b in bags]
-    out = Path(out) if out else bags[0] / ("report" if len(bags) == 1 else f"report_vs_{bags[1].name}")
-    out.mkdir(parents=True, exist_ok=True)
+    out = report_dir(bags, out)
     runs = []
     for b in bags:
         progress(f"amb-analyze: reading {b}")
@@ -380,6 +401,7 @@ def analyze(bags, out=None, progress=print) -> dict:
         if run.truth is None:
             raise ValueError(f"{b}: no /amb/truth/signals messages: the report needs the truth topic")
         runs.append(run)
+    out.mkdir(parents=True, exist_ok=True)      # only once every bag has been read
     results = [run_metrics(r) for r in runs]
     pair = None
     by = {r["catcher"]: r for r in results}
@@ -405,9 +427,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="output directory (default <bag>/report)")
     args = ap.parse_args(argv)
     bags = [args.bag] + ([args.compare] if args.compare else [])
+    why = refusal(bags, args.out)
+    if why:
+        print(f"amb-analyze: {why}", file=sys.stderr)
+        return 2
     try:
         s = analyze(bags, args.out)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, AnyReaderError) as exc:
         print(f"amb-analyze: {exc}", file=sys.stderr)
         return 1
     print(f"amb-analyze: report in {s['out']} (summary.md, summary.json, {len(FIGURES)} figures)")

@@ -20,11 +20,13 @@ import yaml
 from tqdm import tqdm
 
 from amb_params import ParameterError, load_parameters
+from amb_params.paths import unwritable
 
 from .campaign.ensemble import ensemble_statistics, run_ensemble
 from .integrate.tableaus import METHODS
 from .report import write_report
 from .scenario import run_drop
+from .streamed_drop import EVENT_KINDS
 from .summary import SUMMARY_KEYS, summarise
 from .truth import TRUTH_COLUMNS
 
@@ -34,6 +36,22 @@ __all__ = ["SUMMARY_KEYS", "summarise", "run_one", "run_ensemble", "ensemble_sta
 def run_one(params, catcher, seed, after_drop, rtol=None, method=None, progress=None):
     return run_drop(params, catcher, seed=seed, after_drop=after_drop, rtol=rtol, method=method,
                     progress=progress)
+
+
+def history_arrays(result) -> dict:
+    """The arrays of ``amb-drop --save``: plain dtypes only, so ``np.load`` reads them as is.
+
+    ``t`` (s), ``t_cut`` (s), ``truth`` (rows x ``columns``); the events as the campaign's histories
+    hold them: ``event_t`` (s), ``event_kind`` (index into ``event_kinds``), ``event_cb`` (0 left,
+    1 right, -1 none), ``event_detail``.
+    """
+    kinds = list(EVENT_KINDS) + sorted({e.kind for e in result.events} - set(EVENT_KINDS))
+    return {"t": result.t, "t_cut": result.t_cut, "truth": result.truth, "columns": np.array(TRUTH_COLUMNS),
+            "event_t": np.array([e.t for e in result.events], dtype=float),
+            "event_kind": np.array([kinds.index(e.kind) for e in result.events], dtype=np.int8),
+            "event_cb": np.array([e.cb for e in result.events], dtype=np.int8),
+            "event_detail": np.array([str(e.detail) for e in result.events], dtype=str),
+            "event_kinds": np.array(kinds, dtype=str)}
 
 
 def _progress_bar(total, text, enabled):
@@ -72,7 +90,7 @@ def build_parser():
                     help="integration method (default: simulation.method of the parameter file)")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the JSON summary")
     ap.add_argument("--save", type=Path, default=None, metavar="PATH", help="write time histories (npz)")
-    ap.add_argument("--ensemble", type=int, default=0, metavar="N",
+    ap.add_argument("--ensemble", type=int, default=None, metavar="N",
                     help="run seeds seed..seed+N-1 on a local dask cluster (amb-campaign's engine); "
                          "report median and range")
     ap.add_argument("--processes", type=int, default=None,
@@ -95,22 +113,47 @@ def _parse_overrides(items):
     return out
 
 
+def _refusal(args) -> str | None:
+    """The one line that refuses the command line (parameter, value, accepted range), or None."""
+    if not (0.0 < args.after_drop <= 10.0):
+        return f"--after-drop = {args.after_drop!r} is out of range: accepted (0, 10] s"
+    if args.processes is not None and args.processes < 1:
+        return f"--processes = {args.processes} is out of range: accepted >= 1"
+    if args.seed < 0:
+        return f"--seed = {args.seed} is out of range: accepted a whole number >= 0"
+    if args.ensemble is not None and args.ensemble < 1:
+        return f"--ensemble = {args.ensemble} is out of range: accepted a whole number >= 1 (drops)"
+    if args.report is not None and args.ensemble is None:
+        return "--report needs --ensemble N (the report compares ensembles of N seeds)"
+    if args.sensitivity and args.report is None:
+        return "--sensitivity needs --report PATH (the sensitivities are a section of the report)"
+    if args.processes is not None and args.ensemble is None:
+        return "--processes needs --ensemble N (a single drop runs in this process)"
+    if args.save is not None and args.ensemble is not None:
+        return "--save writes one drop's time histories: not with --ensemble"
+    for name, path in (("--json", args.json), ("--save", args.save), ("--report", args.report)):
+        why = unwritable(path) if path is not None else None
+        if why:
+            return f"{name} = {str(path)!r} cannot be written: {why}"
+    return None
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    if not (0.0 < args.after_drop <= 10.0):
-        print(f"amb-drop: --after-drop = {args.after_drop!r} is out of range: accepted (0, 10] s",
-              file=sys.stderr)
-        return 2
-    if args.processes is not None and args.processes < 1:
-        print(f"amb-drop: --processes = {args.processes} is out of range: accepted >= 1", file=sys.stderr)
+    refusal = _refusal(args)
+    if refusal:
+        print(f"amb-drop: {refusal}", file=sys.stderr)
         return 2
     try:
         overrides = _parse_overrides(args.set)
-        params = load_parameters(args.params, overrides)
+        # --rtol is checked against the range of simulation.relative_tolerance (one source of truth)
+        checked = overrides if args.rtol is None else {**overrides, "simulation.relative_tolerance": args.rtol}
+        params = load_parameters(args.params, checked)
     except ParameterError as exc:
-        print(f"amb-drop: {exc}", file=sys.stderr)
+        print(f"amb-drop: {'--rtol: ' if args.rtol is not None and 'relative_tolerance' in str(exc) else ''}{exc}",
+              file=sys.stderr)
         return 2
-    if args.ensemble > 0:
+    if args.ensemble is not None:
         seeds = range(args.seed, args.seed + args.ensemble)
         if args.report:
             write_report(args.report, args.params, overrides, seeds, args.after_drop, args.rtol,
@@ -150,9 +193,7 @@ def main(argv=None) -> int:
         args.json.write_text(text + "\n")
     if args.save:
         args.save.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(args.save, t=result.t, t_cut=result.t_cut, truth=result.truth,
-                            columns=np.array(TRUTH_COLUMNS),
-                            events=np.array([(e.t, e.kind, e.cb) for e in result.events], dtype=object))
+        np.savez_compressed(args.save, **history_arrays(result))
     print(text)
     print(f"amb-drop: {summary['simulated_s']:.3f} s simulated in {result.wall_s:.2f} s wall "
           f"({summary['simulated_s'] / max(result.wall_s, 1e-9):.2f} simulated s per wall s; "

@@ -36,6 +36,8 @@ from pathlib import Path
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 
+from amb_params.paths import unwritable
+
 from .graph_client import Client, RecorderWatch, refuse_if_bench_running, wait_for_recorder
 from .network import PROFILE_VARS, default_params_file, network_env, network_summary
 
@@ -452,6 +454,10 @@ def cmd_demo(args) -> int:
         return 2
     # amb-analyze with this interpreter: no dependence on PATH (make demo runs .venv/bin/amb-bench)
     analyze = [sys.executable, "-m", "amb_daq.report"]
+    why = unwritable(args.bags, kind="dir")
+    if why:
+        print(f"amb-bench demo: --bags {args.bags!r}: the bags cannot be written: {why}", file=sys.stderr)
+        return 2
     refuse_if_bench_running("amb-bench demo", tuple(NODES))
     Path(args.bags).mkdir(parents=True, exist_ok=True)
     bags = {}

@@ -25,7 +25,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from .engine import Engine, EngineError, TaskFailure
+from amb_params.paths import unwritable
+
+from .engine import Engine, EngineError, TaskFailure, scheduler_address_error
 from .spec import SpecError, load_spec
 from .store import ResultStore, StoreBusy
 from .task import code_version
@@ -91,6 +93,12 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _todo(store, unique, save_histories):
+    """The drops of the spec still to run (read only: nothing in DIR is written)."""
+    done = store.finished_keys()
+    return [t for t in unique if t.key not in done or (save_histories and not store.has_history(t.key))]
+
+
 def cmd_run(args) -> int:
     try:
         campaign = load_spec(args.spec)
@@ -98,42 +106,64 @@ def cmd_run(args) -> int:
     except SpecError as exc:
         _say(f"{args.spec}: {exc}")
         return 2
+    why = unwritable(args.out, kind="dir")
+    if why:
+        _say(f"--out {str(args.out)!r}: the results cannot be written: {why}")
+        return 2
+    why = args.scheduler is not None and scheduler_address_error(args.scheduler)
+    if why:
+        _say(why)
+        return 3                       # the documented code of an engine that cannot be reached
     unique = list({t.key: t for t in tasks}.values())
     store = ResultStore(args.out)
-    try:
-        store.lock()
-    except (StoreBusy, OSError) as exc:
-        _say(str(exc))
-        return 2
     # Ctrl-C and SIGTERM alike: KeyboardInterrupt -> exit 130 with everything finished saved. SIGINT
     # explicitly too: a process whose parent ignores SIGINT (started in the background by a script,
     # nohup, some CI runners) inherits the ignore and would never see Python's default handler
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
+    engine = None
     try:
-        store.compact()
-        done = store.finished_keys()
-        todo = [t for t in unique if t.key not in done or (args.save_histories and not store.has_history(t.key))]
-        store.write_json(store.campaign, {
-            "spec_file": str(args.spec.resolve()), "spec": args.spec.read_text(), "code_version": code_version(),
-            "coordinates": list(campaign.coordinates), "keys": [t.key for t in unique], "written": time.time()})
-        n_done = len(unique) - len(todo)
-        _say(f"{len(unique)} drops ({len(campaign.points)} points x {len(campaign.catchers)} catchers x "
-             f"{len(campaign.seeds)} seeds): {n_done} done, {len(todo)} to run")
-        code = 0
-        if todo:
-            code = _run_todo(args, store, todo, len(unique), n_done)
-        rows = store.compact()
-        _say(f"{rows} rows in {store.results}")
-        return code
+        # the engine first: a scheduler that cannot be reached leaves DIR as it was (nothing created)
+        if _todo(store, unique, args.save_histories):
+            engine = Engine(workers=args.workers, scheduler=args.scheduler,
+                            connect_timeout=args.connect_timeout).__enter__()
+        try:
+            store.lock()
+        except (StoreBusy, OSError) as exc:
+            _say(str(exc))
+            return 2
+        try:
+            store.compact()
+            todo = _todo(store, unique, args.save_histories)
+            store.write_json(store.campaign, {
+                "spec_file": str(args.spec.resolve()), "spec": args.spec.read_text(), "code_version": code_version(),
+                "coordinates": list(campaign.coordinates), "keys": [t.key for t in unique], "written": time.time()})
+            n_done = len(unique) - len(todo)
+            _say(f"{len(unique)} drops ({len(campaign.points)} points x {len(campaign.catchers)} catchers x "
+                 f"{len(campaign.seeds)} seeds): {n_done} done, {len(todo)} to run")
+            code = 0
+            if todo:
+                if engine is None:     # another driver removed results meanwhile
+                    engine = Engine(workers=args.workers, scheduler=args.scheduler,
+                                    connect_timeout=args.connect_timeout).__enter__()
+                code = _run_todo(args, store, engine, todo, len(unique), n_done)
+            rows = store.compact()
+            _say(f"{rows} rows in {store.results}")
+            return code
+        finally:
+            store.unlock()
     except EngineError as exc:
         _say(str(exc))
         return 3
+    except KeyboardInterrupt:
+        _say("interrupted before any drop ran; nothing was written")
+        return 130
     finally:
-        store.unlock()
+        if engine is not None:
+            engine.close()
 
 
-def _run_todo(args, store, todo, total, n_done) -> int:
+def _run_todo(args, store, engine, todo, total, n_done) -> int:
     started = time.time()
     failed = 0
     finished = 0
@@ -149,40 +179,40 @@ def _run_todo(args, store, todo, total, n_done) -> int:
             store.write_json(store.progress, {**progress, **counts, "in_flight": engine.processing(),
                                               "updated": time.time(), **extra})
     try:
-        with Engine(workers=args.workers, scheduler=args.scheduler, connect_timeout=args.connect_timeout) as engine:
-            progress.update(scheduler=engine.address, dashboard=engine.dashboard_link)
-            _say(f"dask scheduler {engine.address}, {engine.n_workers()} workers; "
-                 f"dashboard {engine.dashboard_link or '(none)'}")
-            bar = tqdm(total=len(todo), desc="drops", unit="drop", file=sys.stderr, disable=args.quiet)
-            stop = threading.Event()
-            refresher = threading.Thread(target=_refresh, args=(stop, publish, engine), daemon=True)
-            refresher.start()
-            try:
-                for task, outcome in engine.run(todo):
-                    if isinstance(outcome, TaskFailure):
-                        failed += 1
-                        store.write_failure(task.key, outcome.text, {"point": dict(task.point),
-                                                                     "catcher": task.catcher, "seed": task.seed})
-                        bar.write(f"{PROG}: drop {task.key} ({task.catcher}, seed {task.seed}, "
-                                  f"{dict(task.point)}) failed: {outcome}")
-                    else:
-                        row = outcome["row"]
-                        if outcome["history"] is not None:
-                            store.write_history(task.key, outcome["history"])
-                        store.write_row(row)
-                        if row["code_version"] != mine and row["worker"] not in warned:
-                            warned.add(row["worker"])
-                            bar.write(f"{PROG}: worker {row['worker']} runs other code ({row['code_version']}; "
-                                      f"this driver: {mine})")
-                    finished += 1
-                    counts.update(finished=finished, failed=failed)
-                    bar.update(1)
-                    bar.set_postfix(failed=failed)
-                    publish(engine)
-            finally:
-                stop.set()
-                refresher.join()
-            bar.close()
+        progress.update(scheduler=engine.address, dashboard=engine.dashboard_link)
+        _say(f"dask scheduler {engine.address}, {engine.n_workers()} workers; "
+             f"dashboard {engine.dashboard_link or '(none)'}")
+        bar = tqdm(total=len(todo), desc="drops", unit="drop", file=sys.stderr, disable=args.quiet)
+        stop = threading.Event()
+        refresher = threading.Thread(target=_refresh, args=(stop, publish, engine), daemon=True)
+        refresher.start()
+        try:
+            for task, outcome in engine.run(todo):
+                if isinstance(outcome, TaskFailure):
+                    failed += 1
+                    store.write_failure(task.key, outcome.text, {"point": dict(task.point),
+                                                                 "catcher": task.catcher, "seed": task.seed})
+                    bar.write(f"{PROG}: drop {task.key} ({task.catcher}, seed {task.seed}, "
+                              f"{dict(task.point)}) failed: {outcome}")
+                else:
+                    row = outcome["row"]
+                    if outcome["history"] is not None:
+                        store.write_history(task.key, outcome["history"])
+                    store.write_row(row)
+                    if row["code_version"] != mine and row["worker"] not in warned:
+                        warned.add(row["worker"])
+                        bar.write(f"{PROG}: worker {row['worker']} runs other code ({row['code_version']}; "
+                                  f"this driver: {mine})")
+                finished += 1
+                counts.update(finished=finished, failed=failed)
+                bar.update(1)
+                bar.set_postfix(failed=failed)
+                publish(engine)
+        finally:
+            stop.set()
+            refresher.join()
+        bar.close()
+        engine.close()
     except KeyboardInterrupt:
         _say(f"interrupted: {finished - failed} drops finished in this run are saved; "
              f"{len(todo) - finished} not run. Run the same command again to go on.")
@@ -256,8 +286,13 @@ def cmd_report(args) -> int:
     if store.read_table() is None:
         _say(f"{args.dir} holds no results")
         return 2
+    out = args.out or store.dir / "report"
+    why = unwritable(out, kind="dir")
+    if why:
+        _say(f"--out {str(out)!r}: the report cannot be written: {why}")
+        return 2
     try:
-        path = write_campaign_report(store, args.out or store.dir / "report", whirl_keys=args.whirl_keys,
+        path = write_campaign_report(store, out, whirl_keys=args.whirl_keys,
                                      n_boot=args.bootstrap)
     except ValueError as exc:
         _say(str(exc))

@@ -21,6 +21,8 @@ import os
 import traceback
 
 from distributed import Client, LocalCluster, as_completed
+from distributed.comm import parse_address, parse_host_port
+from distributed.comm.registry import get_backend
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from amb_params import load_parameters
@@ -31,6 +33,26 @@ from .task import code_version, run_task
 
 class EngineError(RuntimeError):
     """The engine could not be started or reached (message says which and why)."""
+
+
+#: address schemes whose location is host:port (dask's inproc and ucx are not for a user's cluster)
+_HOST_PORT_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def scheduler_address_error(address: str) -> str | None:
+    """Why ``address`` is no dask scheduler address (``tcp://host:port``), or None. Checked before a
+    client is made: a client made with a malformed address prints a traceback when it is collected."""
+    try:
+        scheme, location = parse_address(address)
+        get_backend(scheme)
+        if scheme not in _HOST_PORT_SCHEMES:
+            raise ValueError(f"scheme {scheme!r}: accepted {', '.join(_HOST_PORT_SCHEMES)}")
+        _, port = parse_host_port(location)
+        if not 1 <= int(port) <= 65535:
+            raise ValueError(f"port {port}: accepted 1 .. 65535")
+    except (ValueError, TypeError) as exc:
+        return f"--scheduler {address!r} is not a scheduler address (accepted tcp://HOST:PORT): {exc}"
+    return None
 
 
 class WarmUp(WorkerPlugin):
@@ -66,6 +88,10 @@ class Engine:
         self.client = None
 
     def __enter__(self) -> "Engine":
+        if self.scheduler:
+            why = scheduler_address_error(self.scheduler)
+            if why:
+                raise EngineError(why)
         try:
             if self.scheduler:
                 self.client = Client(self.scheduler, timeout=self.connect_timeout, set_as_default=False)

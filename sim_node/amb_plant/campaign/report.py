@@ -149,6 +149,7 @@ def write_campaign_report(store, out_dir, whirl_keys=None, n_boot=2000) -> Path:
     info = json.loads(store.campaign.read_text()) if store.campaign.exists() else {}
     coordinates = info.get("coordinates") or [c for c in table.column_names if "." in c]
     data = _Data(table, coordinates)
+    _whirl_keys(data, whirl_keys)           # refused before any figure is written
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(20240601)
@@ -249,12 +250,18 @@ def _box_figure(data, key, label, scale, unit, path):
     return path
 
 
-def _whirl_section(data, whirl_keys, out):
+def _whirl_keys(data, whirl_keys) -> list:
+    """The whirl map's two grid keys (default: the first two varied); ValueError naming a wrong one."""
     keys = list(whirl_keys) if whirl_keys else data.coords[:2]
     for k in keys:
         if k not in data.coords:
             raise ValueError(f"--whirl-keys: {k!r} is not a varied key of this campaign "
                              f"(varied: {', '.join(data.coords) or 'none'})")
+    return keys
+
+
+def _whirl_section(data, whirl_keys, out):
+    keys = _whirl_keys(data, whirl_keys)
     lines = []
     classes = {cb: {} for cb in data.catchers}
     for i in range(data.n):
