@@ -72,7 +72,7 @@ def reference(reference_dir):
 @pytest.fixture(scope="session")
 def reference_history(reference, reference_dir):
     """The full record `amb-drop --save` wrote for HISTORY_DROP (npz, as amb-drop writes it)."""
-    return np.load(reference_dir / "history.npz", allow_pickle=True)
+    return np.load(reference_dir / "history.npz", allow_pickle=False)
 
 
 def assert_rows_match_reference(rows, reference):

@@ -72,7 +72,9 @@ def test_histories_are_the_drops_full_records(local_run, reference_history):
     assert float(h["t_cut"]) == float(ref["t_cut"])
     contacts = int(np.count_nonzero((h["event_kind"] == list(h["event_kinds"]).index("contact")) & (h["event_cb"] == 0)))
     assert contacts == row["impacts_left"]
-    ref_contacts = sum(1 for t, kind, cb in ref["events"] if kind == "contact" and cb == 0 and t >= float(ref["t_cut"]))
+    ref_kind = ref["event_kinds"][ref["event_kind"]]
+    ref_contacts = int(np.count_nonzero((ref_kind == "contact") & (ref["event_cb"] == 0)
+                                        & (ref["event_t"] >= float(ref["t_cut"]))))
     assert contacts == ref_contacts
 
 

@@ -19,7 +19,7 @@ def full_record(tmp_path_factory):
     run = run_cmd(["amb-drop", "--cb", "ddcb", "--seed", 1, "--after-drop", T, "--json", d / "s.json",
                    "--save", d / "h.npz", "--quiet"])
     assert run.returncode == 0, run.stderr
-    return json.loads((d / "s.json").read_text()), np.load(d / "h.npz", allow_pickle=True)
+    return json.loads((d / "s.json").read_text()), np.load(d / "h.npz", allow_pickle=False)
 
 
 def test_coast_down_summary_equals_the_full_record(full_record):
@@ -76,3 +76,22 @@ def test_coast_down_stops_at_until_hz_and_times_it(full_record):
     assert drop.metrics["t_until_hz_s"] == pytest.approx(crossing, abs=1e-5)
     assert crossing <= drop.summary["simulated_s"] <= crossing + 0.01 + 1e-9
     assert drop.summary["rotor_speed_end_hz"] <= 199.5
+
+
+def test_saved_record_loads_with_plain_np_load(full_record):
+    """`amb-drop --save` (issue 19, item 9): every array of the npz reads with np.load as is (no
+    pickle, no object arrays). The events are plain columns: their times lie in the record, their
+    kinds are named, and on the left catcher bearing - which the summary says was hit - contacts
+    and separations alternate (each contact ends in a separation, the last one may still last)."""
+    summary, h = full_record
+    for name in h.files:
+        assert h[name].dtype != object, name
+    kinds = h["event_kinds"][h["event_kind"]]
+    assert set(kinds) <= set(h["event_kinds"]) and "contact" in set(kinds)
+    t = h["t"]
+    assert np.all((h["event_t"] >= t[0] - 1e-12) & (h["event_t"] <= t[-1] + 1e-12))
+    assert summary["peak_contact_force_left_N"] > 0
+    left = (h["event_cb"] == 0) & (h["event_t"] >= float(h["t_cut"]))
+    contacts = int(np.count_nonzero(left & (kinds == "contact")))
+    separations = int(np.count_nonzero(left & (kinds == "separation")))
+    assert contacts >= 1 and contacts - separations in (0, 1), (contacts, separations)
