@@ -146,7 +146,8 @@ def install_set_callback(node, specs: list[Spec], apply: Callable[[dict], None],
                          cross_check: Callable[[dict], str | None] | None = None) -> None:
     """Refuse bad run-time changes with a reason; ``apply(changes)`` takes the accepted ones.
 
-    ``cross_check(proposed_values)`` may refuse combinations (returns the reason or None).
+    ``cross_check(proposed_values)`` may refuse combinations (returns the reason or None). An
+    integer for a double parameter is taken as that double (:func:`integers_as_doubles`).
     """
     table = {s.name: s for s in specs}
 
@@ -174,8 +175,34 @@ def install_set_callback(node, specs: list[Spec], apply: Callable[[dict], None],
         if changes:
             apply(changes)
 
+    integers_as_doubles(node)
     node.add_on_set_parameters_callback(on_set)
     node.add_post_set_parameters_callback(post_set)
+
+
+def integers_as_doubles(node) -> None:
+    """Take an integer given for a declared double parameter as that double, at run time.
+
+    ``ros2 param set /amb/controller_node kp 3`` sends an integer; rclpy compares its type with the
+    declared one before any callback and refuses it. A pre-set callback (it runs before that
+    comparison) turns it into 3.0, as the parameters file does (:func:`declare`); the range and
+    the node's own checks then apply as for any double. Installed once per node: rclpy
+    concatenates what every pre-set callback returns.
+    """
+    if getattr(node, "_amb_integers_as_doubles", False):
+        return
+    node._amb_integers_as_doubles = True
+
+    def pre_set(params):
+        out = []
+        for p in params:
+            if (p.type_ == Parameter.Type.INTEGER and node.has_parameter(p.name)
+                    and node.describe_parameter(p.name).type == ParameterType.PARAMETER_DOUBLE):
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            out.append(p)
+        return out
+
+    node.add_pre_set_parameters_callback(pre_set)
 
 
 def physics_overrides(entries: list[str]) -> dict:

@@ -42,6 +42,7 @@ from amb_daq.live_view import (DEFAULT_PORT, RECORDING_TOPIC, SERVICES, LiveView
 from daq_node.node import MSG_CLASSES
 from daq_node.process import ParameterSetupError, run
 from amb_ros.lockstep import NotExecuted
+from amb_ros.rosparams import integers_as_doubles
 
 # name -> (default, type, description with unit, range or None, read_only)
 BRIDGE_PARAMETERS = {
@@ -101,6 +102,7 @@ class FoxgloveBridge(Node):
         self.clock_sub = self.create_subscription(ClockMsg, "/clock", _ignore, QoSProfile(
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True, callback_group=polled)
         self.poll_period_s = p["poll_period_s"]
+        integers_as_doubles(self)          # `ros2 param set ... 3` for a double means 3.0
         self.add_on_set_parameters_callback(self._on_set)
         self.calls_in_flight = 0            # forwarded service calls waiting for their answer
         where = "OPEN to other machines" if not is_loopback(self.view.address) else "loopback only"

@@ -57,6 +57,7 @@ from amb_daq.params import SPECS, InstrumentParameterError, load_instruments
 from amb_daq.session import (OUTPUT_TOPICS, DaqSession, RosbagsCodec, SessionOptions,
                              subscribed_inputs)
 from amb_plant import ParameterError, load_parameters
+from amb_ros.rosparams import integers_as_doubles
 
 from .process import ParameterSetupError, run
 
@@ -143,6 +144,7 @@ class DaqNode(Node):
         self.session = DaqSession(self.params, self.inst, self.codec, self._options(p), seed=p["seed"],
                                   log=self._log, on_recording_change=self._publish_status,
                                   graph_qos=self._graph_qos)
+        integers_as_doubles(self)          # `ros2 param set ... 3` for a double means 3.0
         self.add_on_set_parameters_callback(self._on_set)
         self.pubs = {t: self.create_publisher(MSG_CLASSES[ty], t, _qos_from_dict(q))
                      for t, (ty, q) in OUTPUT_TOPICS.items()}

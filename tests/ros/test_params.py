@@ -140,3 +140,26 @@ def test_sim_node_refuses_unknown_choices_at_run_time(observer, start_bench):
     assert not r.successful and "read-only" in r.reason
     r = _set(cl, "controller_timeout_s", 0.5)
     assert r.successful and _get(cl, "controller_timeout_s") == 0.5
+
+
+def test_an_integer_for_a_double_parameter_is_taken_when_in_range(observer, start_bench):
+    """`ros2 param set /amb/controller_node kp 3` sends an INTEGER (issue 19, item 11): it is taken
+    as the double 3.0 (the parameter keeps its type), out of range it is refused with the range,
+    and a double parameter of another node (sim_node, its own callbacks) takes one too."""
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import GetParameters
+    start_bench(nodes=("controller_node", "sim_node"))
+    cl = _param_client(observer, "controller_node")
+    r = _set(cl, "kp", 3)
+    assert r.successful, r.reason
+    res = _call(cl["get_parameters"], GetParameters.Request(names=["kp"]))
+    assert res.values[0].type == ParameterType.PARAMETER_DOUBLE and res.values[0].double_value == 3.0
+    r = _set(cl, "kp", 5000)
+    assert not r.successful and "5000" in r.reason and "[0, 1000]" in r.reason
+    assert _get(cl, "kp") == 3.0, "the old value is kept"
+    r = _set(cl, "kp", True)
+    assert not r.successful, "a bool is no number"
+    sim = _param_client(observer, "sim_node")
+    r = _set(sim, "controller_timeout_s", 2)
+    assert r.successful, r.reason
+    assert _get(sim, "controller_timeout_s") == 2.0
