@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
+from amb_plant.frames import CB_FRAMES, ROTOR_FRAME
 from amb_plant.sensors import EddyCurrentProbes
 from amb_plant.truth import COLUMN
 
@@ -64,6 +65,11 @@ PART_NAMES = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_ri
 PAPER_STRIPE_PARTS = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race")
 #: The races with an IR thermometer.
 TEMPERATURE_NAMES = ("cb_left_inner_race", "cb_right_inner_race")
+#: frames of /amb/frames (amb_plant.frames) the instruments' headers name: an IR thermometer reads
+#: the inner race in its catcher-bearing plane; the stripe sensors' speeds are joint states of the
+#: rotor and the races about the bearing axis, like truth/joint_states (the rotor's nominal frame)
+TEMPERATURE_FRAMES = {"cb_left_inner_race": CB_FRAMES[0], "cb_right_inner_race": CB_FRAMES[1]}
+SPEED_FRAME = ROTOR_FRAME
 DISPLACEMENT_COLUMNS = ("t", "x1", "y1", "x2", "y2")
 PROBE_AXES = ("x1", "y1", "x2", "y2")
 BOARDS = ("mod1", "mod2", "mod3")
@@ -273,6 +279,7 @@ class EdgeSpeedEstimator:
         self._edges: list[float] = []
         self._senses: list[float] = []      # +1 / -1 per edge (+1 without quadrature)
         self._next_update = None
+        self._t_first = None                # the first sample's time
 
     def quantisation_bound(self, omega_avg, span):
         """Largest error of an estimate made from edges ``span`` seconds apart."""
@@ -280,10 +287,14 @@ class EdgeSpeedEstimator:
         return abs(omega_avg) * q / max(span - q, q)
 
     def _estimate(self, t_u):
+        """The speed at update instant ``t_u``: the mean over the edges in the window, else over
+        the last two edges; 0 after ``timeout`` without an edge (stopped); NaN when there is no
+        estimate - fewer than two edges so far (and no timeout yet), or the last two are more than
+        ``timeout`` apart (the first edge after a standstill says the part moved, not how fast)."""
         e = self._edges
         hi = np.searchsorted(e, t_u, side="right")
-        if hi == 0:
-            return 0.0
+        if hi == 0:                    # no edge yet: stopped once a timeout has passed without one
+            return 0.0 if t_u - self._t_first > self.timeout else math.nan
         last = e[hi - 1]
         if t_u - last > self.timeout:
             return 0.0
@@ -292,11 +303,11 @@ class EdgeSpeedEstimator:
         if hi - lo >= 2:
             w = pitch * (hi - 1 - lo) / (last - e[lo])
             period = (last - e[lo]) / (hi - 1 - lo)
-        elif hi >= 2:
+        elif hi >= 2 and last - e[hi - 2] <= self.timeout:
             period = last - e[hi - 2]
             w = pitch / period
         else:
-            return 0.0
+            return math.nan
         overdue = t_u - last
         if overdue > period:           # the next edge is late: the speed is below pitch / overdue
             w = min(w, pitch / overdue)
@@ -312,6 +323,7 @@ class EdgeSpeedEstimator:
         if self._next_update is None:
             self._next_update = math.ceil(t[0] / self.update_period - 1e-9) * self.update_period
             self._prev_level = bool(level[0])   # no edge at the very first sample
+            self._t_first = float(t[0])
         prev = np.concatenate(([self._prev_level], level[:-1]))
         rising = np.flatnonzero(level & ~prev)
         self._edges.extend(t[rising].tolist())

@@ -59,7 +59,8 @@ import numpy as np
 from .bag import BagError, BagRecorder, typestore
 from .bagmeta import qos_profile
 from .coverage import runs_from_spans, window_coverage
-from .instruments import BOARDS, DISPLACEMENT_COLUMNS, TEMPERATURE_NAMES, DaqFrontEnd
+from .instruments import (BOARDS, DISPLACEMENT_COLUMNS, SPEED_FRAME, TEMPERATURE_FRAMES, TEMPERATURE_NAMES,
+                          DaqFrontEnd)
 
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -418,12 +419,13 @@ class DaqSession:
         if d is not None and d.shape[0]:
             res.append(("/daq/displacement", _ns(d[-1, 0]), c.multiarray(DISPLACEMENT_COLUMNS, d), _ns(d[0, 0])))
         for i, tu in enumerate(out.speed_times if out.speed_times is not None else ()):
-            res.append(("/daq/speed", _ns(tu), c.joint_state(tu, self.front.speed_names, out.speeds[i]), _ns(tu)))
+            res.append(("/daq/speed", _ns(tu), c.joint_state(tu, self.front.speed_names, out.speeds[i],
+                                                                 frame_id=SPEED_FRAME), _ns(tu)))
         res_ir = self.inst.ir_thermometer.resolution
         var = (res_ir ** 2) / 12.0
         for i, tu in enumerate(out.temperature_times if out.temperature_times is not None else ()):
             for j, n in enumerate(TEMPERATURE_NAMES):
-                res.append((f"/daq/temperature/{n}", _ns(tu), c.temperature(tu, n, out.temperatures[i, j], var),
+                res.append((f"/daq/temperature/{n}", _ns(tu), c.temperature(tu, TEMPERATURE_FRAMES[n], out.temperatures[i, j], var),
                             _ns(tu)))
         return res
 

@@ -50,7 +50,7 @@ PARTS = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_right_i
 
 
 def _read_bag(bag):
-    raw, speed, temps, truth, cols = {}, [], {}, [], None
+    raw, speed, temps, truth, cols, frames = {}, [], {}, [], None, {}
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
         for conn, _t, data in r.messages():
             if conn.topic.startswith("/daq/raw/"):
@@ -60,10 +60,12 @@ def _read_bag(bag):
                 raw.setdefault(conn.topic.rsplit("/", 1)[1], (labels, []))[1].append(rows)
             elif conn.topic == "/daq/speed":
                 m = r.deserialize(data, conn.msgtype)
+                frames.setdefault(conn.topic, set()).add(m.header.frame_id)
                 speed.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, list(m.name),
                               np.asarray(m.velocity)))
             elif conn.topic.startswith("/daq/temperature/"):
                 m = r.deserialize(data, conn.msgtype)
+                frames.setdefault(conn.topic, set()).add(m.header.frame_id)
                 temps.setdefault(conn.topic.rsplit("/", 1)[1], []).append(
                     (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.temperature))
             elif conn.topic == "/amb/truth/signals":
@@ -80,7 +82,7 @@ def _read_bag(bag):
             channels[name] = (board, j - 1, rows[:, 0], rows[:, j])
     return {"channels": channels, "labels": {b: v[0] for b, v in raw.items()},
             "truth": {c: tr[:, i] for i, c in enumerate(cols)}, "speed": speed,
-            "temps": {k: np.array(v) for k, v in temps.items()}, "custom": custom}
+            "temps": {k: np.array(v) for k, v in temps.items()}, "custom": custom, "frames": frames}
 
 
 @pytest.fixture(scope="module", params=list(LAYOUTS))
@@ -300,3 +302,21 @@ def test_temperature_topic_of_a_race_carries_its_temperature(bag, cb):
     other = "right" if cb == "left" else "left"
     wrong = np.interp(series[:, 0], tr["t"], tr[f"{other}_inner_race_temperature"])
     assert np.max(np.abs(series[:, 1] - wrong)) > 2 * tol
+
+
+def test_instrument_headers_name_frames_of_amb_frames(bag, params):
+    """/daq/temperature/<cb>_inner_race names its catcher-bearing plane and /daq/speed the rotor's
+    nominal frame (the frame of truth/joint_states): frames that /amb/frames carries (its children,
+    amb_plant.frames.static_frames, which test_late_joiner checks on the live topic). Issue 19,
+    item 10: they named cb_left_inner_race and nothing."""
+    from amb_plant.frames import static_frames
+    served = {child for _, child, _ in static_frames(params)}
+    data, inst = bag
+    frames = data["frames"]
+    assert frames["/daq/speed"] == {"amb_rotor"}
+    temperature_topics = [t for t in frames if t.startswith("/daq/temperature/")]
+    assert temperature_topics
+    for topic in temperature_topics:
+        side = topic.rsplit("/", 1)[1].split("_")[1]          # cb_<side>_inner_race
+        assert frames[topic] == {f"cb_{side}"}, topic
+    assert set().union(*frames.values()) <= served
