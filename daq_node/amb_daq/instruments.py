@@ -257,7 +257,10 @@ class EdgeSpeedEstimator:
     estimates at the update instants m / update_rate that the block completed. Quantisation:
     an edge is seen at the first sample at or after it, so each edge time is late by [0, 1/fs)
     and a span T between two edges is known to within 1/fs: the estimate over n edges errs by
-    at most omega_avg * (1/fs) / (T - 1/fs) (:meth:`quantisation_bound`).
+    at most omega_avg * (1/fs) / (T - 1/fs) (:meth:`quantisation_bound`). With fewer than two
+    edges in the window (a slow part) the mean over the last pitch is carried from the middle of
+    that pitch to the update instant with the slope of the last two pitch means; the quantisation
+    errors of both means then enter through that slope.
 
     Direction: without a quadrature channel the estimate is the speed magnitude (>= 0): one
     stripe track looks the same turning either way. With one (``feed(t, a, b)``, the partner a
@@ -288,9 +291,11 @@ class EdgeSpeedEstimator:
 
     def _estimate(self, t_u):
         """The speed at update instant ``t_u``: the mean over the edges in the window, else over
-        the last two edges; 0 after ``timeout`` without an edge (stopped); NaN when there is no
-        estimate - fewer than two edges so far (and no timeout yet), or the last two are more than
-        ``timeout`` apart (the first edge after a standstill says the part moved, not how fast)."""
+        the last two edges carried to ``t_u`` (see the comment below); 0 after ``timeout``
+        without an edge (stopped); NaN when there is no estimate - fewer than two edges in the
+        window and fewer than three edges so far (and no timeout yet), or two of the last three
+        more than ``timeout`` apart (the first edges after a standstill say the part moved, not
+        how fast it turns now)."""
         e = self._edges
         hi = np.searchsorted(e, t_u, side="right")
         if hi == 0:                    # no edge yet: stopped once a timeout has passed without one
@@ -303,9 +308,16 @@ class EdgeSpeedEstimator:
         if hi - lo >= 2:
             w = pitch * (hi - 1 - lo) / (last - e[lo])
             period = (last - e[lo]) / (hi - 1 - lo)
-        elif hi >= 2 and last - e[hi - 2] <= self.timeout:
+        elif hi >= 3 and last - e[hi - 2] <= self.timeout and e[hi - 2] - e[hi - 3] <= self.timeout:
+            # the mean over the last pitch is the speed at its middle, up to 1.5 periods before t_u:
+            # carried to t_u with the slope of the last two pitch means (exact for a constant
+            # acceleration), so a race speeding up slowly reads no late speed. Three edges since a
+            # standstill are needed for that; before, there is no estimate.
             period = last - e[hi - 2]
             w = pitch / period
+            w_prev = pitch / (e[hi - 2] - e[hi - 3])
+            slope = (w - w_prev) / (0.5 * (last - e[hi - 3]))
+            w = max(w + slope * (t_u - 0.5 * (last + e[hi - 2])), 0.0)
         else:
             return math.nan
         overdue = t_u - last
@@ -339,12 +351,12 @@ class EdgeSpeedEstimator:
             times.append(tu)
             speeds.append(self._estimate(tu))
             self._next_update = tu + self.update_period
-        # forget edges no estimate can use any more (keep two for the period fallback)
+        # forget edges no estimate can use any more (keep three for the period fallback and its slope)
         horizon = t[-1] - max(self.window, self.timeout)
         cut = int(np.searchsorted(self._edges, horizon))
-        if cut > 2:
-            del self._edges[: cut - 2]
-            del self._senses[: cut - 2]
+        if cut > 3:
+            del self._edges[: cut - 3]
+            del self._senses[: cut - 3]
         return np.asarray(times), np.asarray(speeds)
 
 

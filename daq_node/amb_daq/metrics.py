@@ -236,25 +236,47 @@ def _record(t, t_cut, cov: Coverage) -> dict:
             "analysis_end_reason": cov.end_reason}
 
 
+def _estimated(t, *speeds):
+    """The samples where every one of ``speeds`` holds an estimate (not NaN)."""
+    keep = np.all([np.isfinite(s) for s in speeds], axis=0)
+    return (t[keep],) + tuple(s[keep] for s in speeds)
+
+
+def _after_first_estimate(t, t_cut, *speeds):
+    """The samples where every one of ``speeds`` holds an estimate, from the cut on - or, when a
+    sensor had none for a while after the cut (a race starting from rest: NaN until its second
+    edge), from the first estimate after that, so nothing is interpolated across the gap."""
+    gap = (t >= t_cut) & ~np.all([np.isfinite(s) for s in speeds], axis=0)
+    start = t_cut
+    if np.any(gap):
+        later = np.flatnonzero((t > t[np.flatnonzero(gap)[0]]) & ~gap)
+        start = t[later[0]] if later.size else math.inf
+    return _estimated(t[t >= start], *(s[t >= start] for s in speeds))
+
+
 def instrument_metrics(t_cut, t_end, end_reason=END_OF_RECORD, speed=None, temperature=None, cb_plane=None,
                        journal_radius=None, bore_radius=None, cb="left") -> dict:
     """The metrics the emulated instruments give, over the record up to ``t_end``.
 
-    ``speed``: (t, {joint name: /daq/speed velocity}) - means over the stripe window already;
+    ``speed``: (t, {joint name: /daq/speed velocity}) - means over the stripe window already, NaN
+    where a sensor has no estimate (those samples are left out of its metrics);
     ``temperature``: (t, degC) of the IR thermometer on the inner race; ``cb_plane``: (t, x, y)
     of the journal at the CB plane from the probes. Absent inputs give absent keys."""
     out, not_covered = {}, {}
     if speed is not None and len(speed[0]):
         st, w = speed
         inner, mid = w[f"cb_{cb}_inner_race"], w.get(f"cb_{cb}_intermediate_race")
-        ts, rotor, inner = _clip(st, t_end, w["rotor"], inner)
-        cov = Coverage(ts[0], t_cut, min(t_end, ts[-1]), end_reason)
+        ts_all, rotor, inner_all = _clip(st, t_end, w["rotor"], inner)
+        cov = Coverage(ts_all[0], t_cut, min(t_end, ts_all[-1]), end_reason)
+        # NaN: the stripe sensor has no estimate yet (first edges after a standstill); left out
+        ts, rotor, inner = _estimated(ts_all, rotor, inner_all)
         out["inner_race_spin_up_s"] = inner_race_spin_up_time(ts, rotor, inner, t_cut, journal_radius, bore_radius,
                                                               window=0.0)
         if math.isnan(out["inner_race_spin_up_s"]):
             not_covered["inner_race_spin_up_s"] = spin_up_reason(cov)
         if mid is not None:
             _, mid = _clip(st, t_end, mid)
+            ts, mid, inner = _after_first_estimate(ts_all, t_cut, mid, inner_all)
             out["intermediate_race_spin_up_s"] = intermediate_race_spin_up_time(ts, mid, t_cut, inner)
             out["intermediate_to_inner_speed_ratio"] = speed_ratio(ts, mid, inner, t_cut)
             reason = cov.window(0.0, APPROACH_NEEDS_S) or ("no intermediate race turns (SDCB)"

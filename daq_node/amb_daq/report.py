@@ -264,21 +264,21 @@ FIGURES = {"orbit.png": fig_orbit, "contact_force.png": fig_force, "speeds.png":
 
 
 # -------------------------------------------------------------------------------- summary
-ROWS = [
+ROWS = [                 # where the instruments measure a metric, their row follows the truth's
     ("peak_contact_force_N", "peak contact force 0-0.2 s (N)", "sim"),
     ("peak_journal_radius_m", "peak journal radius after 10 ms (um)", "sim"),
+    ("peak_journal_radius_m", "peak journal radius, probes extrapolated (um)", "daq"),
     ("orbit_angular_range_deg", "orbit angular range in contact 0-0.2 s (deg)", "sim"),
     ("inner_race_spin_up_s", "inner-race spin-up t_bi (s)", "sim"),
+    ("inner_race_spin_up_s", "inner-race spin-up t_bi, stripe sensors (s)", "daq"),
     ("intermediate_race_spin_up_s", "intermediate-race spin-up t_bo (s)", "sim"),
+    ("intermediate_race_spin_up_s", "intermediate-race spin-up t_bo, stripe sensors (s)", "daq"),
     ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, steady (fitted approach)", "sim"),
+    ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, stripe sensors", "daq"),
     ("rub_heat_0_2s_J", "rub heat at 0.2 s (J)", "sim"),
     ("bearing_heat_0_2s_J", "bearing heat at 0.2 s (J)", "sim"),
     ("max_temperature_rise_K", "max inner-race temperature rise (K)", "sim"),
-    ("inner_race_spin_up_s", "inner-race spin-up t_bi, stripe sensors (s)", "daq"),
-    ("intermediate_race_spin_up_s", "intermediate-race spin-up t_bo, stripe sensors (s)", "daq"),
-    ("intermediate_to_inner_speed_ratio", "intermediate / inner speed, stripe sensors", "daq"),
     ("max_temperature_rise_K", "max temperature rise, IR thermometer (K)", "daq"),
-    ("peak_journal_radius_m", "peak journal radius, probes extrapolated (um)", "daq"),
 ]
 
 #: The paper's value beside each row (MODEL.md section 10): DDCB/SDCB ratio or DDCB value.

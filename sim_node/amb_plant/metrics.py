@@ -147,7 +147,7 @@ def intermediate_race_approach(t, inner_race_speed, mid_race_speed, fit_from=APP
     relaxes to the ratio q_inf where the torques balance, at a rate set by the torques' slopes:
     near q_inf, tau = J_bo / (2 dT_i/dw_rel + dT_o/dw_bo) (eq. 21's viscous part grows as
     n^(2/3), so dT/dw = 2 T_v / (3 w)). That first-order approach is fitted to q(t) over
-    [fit_from, end of record] on a ``grid`` s grid (least squares, scipy.optimize.curve_fit), and
+    [fit_from (or the first sample, if later), end of record] on a ``grid`` s grid (least squares, scipy.optimize.curve_fit), and
     t_bo = t0 + tau ln(1 / (1 - level)). None if w_bo does not turn, the stretch is shorter than
     APPROACH_MIN_SPAN_S, the fit fails, or the record shows less than APPROACH_MIN_SEEN of q_inf.
 
@@ -158,7 +158,10 @@ def intermediate_race_approach(t, inner_race_speed, mid_race_speed, fit_from=APP
     t = np.asarray(t, dtype=float)
     inner = np.asarray(inner_race_speed, dtype=float)
     mid = np.asarray(mid_race_speed, dtype=float)
-    if t.size < 2 or not np.any(mid[t >= 0] != 0.0) or t[-1] - fit_from < APPROACH_MIN_SPAN_S:
+    if t.size < 2:
+        return None
+    fit_from = max(fit_from, float(t[0]))    # a record that starts later (no estimate before) starts the fit
+    if not np.any(mid[t >= 0] != 0.0) or t[-1] - fit_from < APPROACH_MIN_SPAN_S:
         return None
     g = np.arange(fit_from, t[-1], grid)
     w_bi = np.interp(g, t, inner)

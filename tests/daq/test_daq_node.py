@@ -179,7 +179,7 @@ def test_drop_recorded_through_the_running_node(ddcb_drop, tmp_path, ros_domain,
     # the DAQ's outputs in the bag are what the node published
     got = {t: v for t, v in harness.speed}
     for t, m in msgs["/daq/speed"]:
-        assert t in got and got[t] == pytest.approx(list(m.velocity))
+        assert t in got and got[t] == pytest.approx(list(m.velocity), nan_ok=True)   # NaN: no estimate
         assert list(m.name) == ["rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_right_inner_race",
                                 "cb_right_intermediate_race"]
     # and they measure the plant: probe displacement within 1 LSB (20 V / 2^16 over 20 V/mm)

@@ -56,12 +56,13 @@ def _run_estimator(theta, fs, n_stripes, t_end, update=1000.0, window=5e-3):
 
 
 def _selected(det, t_u, window=5e-3):
-    """Indices of the edges the estimator uses at t_u: those in the window, else the last two."""
+    """Indices of the edges the estimator uses at t_u: those in the window, else the last two
+    (and the one before them, for the slope); ``(indices, windowed)``."""
     sel = np.flatnonzero((det > t_u - window) & (det <= t_u + 1e-12))
     if sel.size >= 2:
-        return sel
+        return sel, True
     seen = np.flatnonzero(det <= t_u + 1e-12)
-    return seen[-2:] if seen.size >= 2 else None
+    return (seen[-3:] if seen.size >= 3 else None), False
 
 
 def _true_edges(theta_inv, n_stripes, t_end, theta_end):
@@ -69,19 +70,32 @@ def _true_edges(theta_inv, n_stripes, t_end, theta_end):
     return np.array([theta_inv(2 * math.pi * k / n_stripes) for k in ks])
 
 
-def _checked_within_bound(est, update_times, estimates, edges, fs, mean_speed):
-    """Check every estimate against the exact mean speed between the true edges it used (edges
-    detected at the first sample after them), within the estimator's quantisation bound.
-    Returns how many estimates were checked."""
+def _checked_within_bound(est, update_times, estimates, edges, fs, mean_speed, speed=None, accel=0.0):
+    """Check every estimate against the exact speed, within the estimator's quantisation bound
+    (edges detected at the first sample after them). In the window: the exact mean speed between
+    the true edges it used. From the last pitches (fewer than two edges in the window): the
+    speed at t_u, ``speed(t_u)`` - for a constant acceleration the last pitch mean carried with
+    the slope of the last two is exact - within the bound b_k of the last mean, plus the slope's
+    error (b_k + b_k-1) / (m_k - m_k-1) times the distance (t_u - m_k) it is carried, plus the
+    shift of the midpoints by up to one sample (|accel| / fs). Returns how many were checked."""
     det = np.ceil(edges * fs - 1e-9) / fs
     checked = 0
     for t_u, w_u in zip(update_times, estimates):
-        sel = _selected(det, t_u)
+        sel, windowed = _selected(det, t_u)
         if sel is None:
             continue
-        t_first, t_last = edges[sel[0]], edges[sel[-1]]
-        w_ref = mean_speed(t_first, t_last)
-        assert abs(w_u - w_ref) <= est.quantisation_bound(w_ref, t_last - t_first) + 1e-9
+        if windowed:
+            t_first, t_last = edges[sel[0]], edges[sel[-1]]
+            w_ref = mean_speed(t_first, t_last)
+            bound = est.quantisation_bound(w_ref, t_last - t_first)
+        else:
+            e0, e1, e2 = edges[sel]
+            w_ref = speed(t_u)
+            b1 = est.quantisation_bound(mean_speed(e0, e1), e1 - e0)
+            b2 = est.quantisation_bound(mean_speed(e1, e2), e2 - e1)
+            m1, m2 = 0.5 * (e0 + e1), 0.5 * (e1 + e2)
+            bound = b2 + (b1 + b2) * (t_u - m2) / (m2 - m1) + abs(accel) / fs
+        assert abs(w_u - w_ref) <= bound + 1e-9, (t_u, w_u, w_ref, bound, windowed)
         checked += 1
     return checked
 
@@ -91,7 +105,7 @@ def test_stripe_speed_of_a_constant_speed_within_quantisation(omega):
     fs, n = 50e3, 8
     est, tu, w = _run_estimator(lambda t: omega * t, fs, n, 0.1)
     edges = _true_edges(lambda th: th / omega, n, 0.1, omega * 0.1)
-    assert _checked_within_bound(est, tu, w, edges, fs, lambda t_first, t_last: omega) > 50
+    assert _checked_within_bound(est, tu, w, edges, fs, lambda t_first, t_last: omega, lambda t: omega) > 50
 
 
 def test_stripe_speed_of_a_ramp_within_quantisation():
@@ -106,8 +120,8 @@ def test_stripe_speed_of_a_ramp_within_quantisation():
     est, tu, w = _run_estimator(theta, fs, n, 0.1)
     edges = _true_edges(theta_inv, n, 0.1, theta(0.1))
     # exact mean speed of a linear ramp between the first and last edge used
-    assert _checked_within_bound(est, tu, w, edges, fs,
-                                 lambda t_first, t_last: w0 + alpha * 0.5 * (t_first + t_last)) > 50
+    assert _checked_within_bound(est, tu, w, edges, fs, lambda t_first, t_last: w0 + alpha * 0.5 * (t_first + t_last),
+                                 lambda t: w0 + alpha * t, alpha) > 50
 
 
 def test_stripe_speed_reads_zero_after_timeout_and_decays_when_edges_are_late():
@@ -216,7 +230,8 @@ def _truth_rows(t, **columns):
 def test_front_end_signs_speeds_from_its_quadrature_channels(params):
     """The paper's three sensors as quadrature pairs: a rotor turning backwards at 500 rad/s and
     a left inner race forwards at 300 rad/s read -500 and +300 on their joint names (edges over
-    5 ms: within 2 % here); the intermediate race at rest reads 0."""
+    5 ms: within 2 % here); the intermediate race at rest has no estimate within the 50 ms (NaN:
+    no edge yet, and the 100 ms timeout after which it would read 0 has not passed)."""
     from amb_daq.instruments import DaqFrontEnd
     inst = load_instruments(overrides={"stripe_sensors.on_both_catcher_bearings": False,
                                        "stripe_sensors.quadrature": True})
@@ -231,7 +246,7 @@ def test_front_end_signs_speeds_from_its_quadrature_channels(params):
     m = tu > 0.02
     assert w[m, 0] == pytest.approx(-500.0, rel=0.02)
     assert w[m, 1] == pytest.approx(300.0, rel=0.02)
-    assert np.all(w[m, 2] == 0.0)
+    assert np.all(np.isnan(w[m, 2]))
 
 
 def test_signal_path_parameters_are_checked():
@@ -256,3 +271,32 @@ def test_probe_chain_has_no_output_range(params):
     assert v == pytest.approx(-0.26)
     q = NI9215(10.0, 16).sample(v)
     assert ProbeConversion(params).displacement(q) == pytest.approx(-138e-6, abs=(20 / 65536) / 20e3)
+
+
+def test_stripe_speed_is_nan_without_an_estimate_not_zero():
+    """Issue 19, item 8: a race at rest that starts turning at t0 = 50 ms (after more than the
+    100 ms timeout at rest, so it reads 0 then) at a constant omega = 30 rad/s (an edge every
+    pitch / omega = 26 ms, more than the 5 ms window): before the first edge of the session and
+    the timeout it has no estimate (NaN); at rest after the timeout 0; from the first edge after
+    the standstill until the third one NaN (the last pitch mean is carried to the update instant
+    with the slope of the last two, which needs three edges), never 0; from then on omega within
+    the quantisation bound (with that slope's error: see below)."""
+    fs, n, omega, t0, rest = 50e3, 8, 30.0, 0.25, 0.1
+    pitch_time = 2 * math.pi / n / omega
+    phase = 0.3 * 2 * math.pi / n                    # at rest between two stripes' leading boundaries
+
+    def theta(t):
+        return phase + omega * np.maximum(t - t0, 0.0)
+    est, tu, w = _run_estimator(theta, fs, n, t0 + 6 * pitch_time)
+    assert np.all(np.isnan(w[tu <= rest]))
+    assert np.all(w[(tu > rest + 1e-3) & (tu <= t0)] == 0.0)
+    first = t0 + (2 * math.pi / n - phase) / omega                       # first edge after the start
+    third = first + 2 * pitch_time
+    assert np.all(w[(tu > t0) & (tu < first)] == 0.0), "still at the stopped reading before an edge"
+    between = (tu > first + 1 / fs) & (tu < third)
+    assert between.sum() > 10 and np.all(np.isnan(w[between]))
+    after = tu > third + 1 / fs
+    assert after.sum() > 50
+    # the bound of a pitch mean b, and from the third edge on its slope's error 2 b / T carried at
+    # most 1.5 T (half a pitch to the middle, under a pitch since the last edge): 4 b in all
+    assert np.all(np.abs(w[after] - omega) <= 4 * est.quantisation_bound(omega, pitch_time) + 1e-9)

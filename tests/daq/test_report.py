@@ -1,12 +1,14 @@
 """amb-analyze on bags of a DDCB and an SDCB drop: figures exist, and the summary's numbers are
 what the bag's messages give when recomputed here independently."""
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -133,3 +135,62 @@ def test_spin_up_time_agrees_between_truth_and_stripe_sensors(bags, tmp_path, in
     sim_ratio = runs["ddcb"]["sim"]["inner_race_spin_up_s"] / runs["sdcb"]["sim"]["inner_race_spin_up_s"]
     daq_ratio = runs["ddcb"]["daq"]["inner_race_spin_up_s"] / runs["sdcb"]["daq"]["inner_race_spin_up_s"]
     assert abs(sim_ratio - daq_ratio) <= 2 * tol / 0.035
+
+
+def _daq_speed(bag, name):
+    """(stamps, velocities of joint ``name``) of /daq/speed, decoded with rosbags."""
+    t, v = [], []
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        conns = [c for c in r.connections if c.topic == "/daq/speed"]
+        for conn, _, raw in r.messages(connections=conns):
+            m = r.deserialize(raw, conn.msgtype)
+            t.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+            v.append(float(m.velocity[list(m.name).index(name)]))
+    return np.array(t), np.array(v)
+
+
+def test_daq_spin_up_and_ratio_beside_the_truth_of_the_same_bag(bags, tmp_path):
+    """Issue 19, item 8, against the truth rows of the same bag. /daq/speed of the left
+    intermediate race never reads 0 while the truth turns faster than pitch / timeout (one edge per
+    timeout): where it has no estimate (a race starting from rest at the cut, until its second
+    edge) it is NaN. The report's stripe-sensor t_bo and steady ratio are then the truth's
+    approach fitted over the stretch the sensor sees (from its first estimate after the cut):
+    a stripe estimate at t_u is the true speed of a moment at most D = max(window, 2 pitch /
+    w_min) earlier (the last pitches at the slowest speed w_min of that stretch; carried to t_u
+    with their slope it is closer), so for these monotone approaches the DAQ's q(t) is the truth's
+    delayed by at most D (the inner race's own delay, at most the window, goes the other way): t_bo
+    within D + window + one update period. A delay D moves q by at most q_inf D / tau (the
+    approach's slope), so the ratio is within that plus twice the estimator's quantisation bound
+    (1/fs over the shortest pitch time). Before the fix the race read 0 until its second edge and
+    the fit saw a jump from 0: t_bo came out 22 % early on the demo's drop."""
+    ddcb, _ = bags
+    out = tmp_path / "report"
+    res = subprocess.run([str(Path(sys.executable).with_name("amb-analyze")), ddcb, "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    daq = json.loads((out / "summary.json").read_text())["runs"][0]["daq"]
+    custom = yaml.safe_load((Path(ddcb) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    inst = json.loads(custom["instruments"])
+    window = inst["stripe_sensors.window_ms"] * 1e-3
+    update = 1.0 / inst["stripe_sensors.update_rate_hz"]
+    timeout = inst["stripe_sensors.timeout_ms"] * 1e-3
+    pitch = 2 * math.pi / inst["stripe_sensors.stripes_intermediate_race"]
+    fs = inst["ni9215.sample_rate_hz"]
+    col, t_cut = _truth_from_bag(ddcb)
+    t = col["t"] - t_cut
+    mid_true = col["left_intermediate_race_speed"]
+    ts, mid = _daq_speed(ddcb, "cb_left_intermediate_race")
+    ts = ts - t_cut
+    turning = np.interp(ts, t, mid_true) > pitch / timeout
+    assert np.all(mid[turning] != 0.0), "reads 0 while the race turns"
+    gap = (ts >= 0) & np.isnan(mid)
+    assert gap.any(), "no estimate right after the cut: NaN"
+    seen_from = float(ts[(ts > ts[gap][0]) & np.isfinite(mid)][0])
+    fit = intermediate_race_approach(t, col["left_inner_race_speed"], mid_true, fit_from=max(0.05, seen_from))
+    assert fit is not None
+    w_min = float(np.min(mid_true[t >= seen_from]))
+    delay = max(window, 2 * pitch / w_min)
+    assert abs(daq["intermediate_race_spin_up_s"] - fit.t_level) <= delay + window + update, (daq, fit, delay)
+    quantisation = (1 / fs) / (pitch / float(np.max(mid_true)) - 1 / fs)
+    tol = fit.steady_ratio * (delay / fit.time_constant + 2 * quantisation)
+    assert abs(daq["intermediate_to_inner_speed_ratio"] - fit.steady_ratio) <= tol, (daq, fit, tol)

@@ -155,7 +155,7 @@ def test_an_integer_for_a_double_parameter_is_taken_when_in_range(observer, star
     res = _call(cl["get_parameters"], GetParameters.Request(names=["kp"]))
     assert res.values[0].type == ParameterType.PARAMETER_DOUBLE and res.values[0].double_value == 3.0
     r = _set(cl, "kp", 5000)
-    assert not r.successful and "5000" in r.reason and "[0, 1000]" in r.reason
+    assert not r.successful and "kp" in r.reason and "5000" in r.reason and "1000" in r.reason
     assert _get(cl, "kp") == 3.0, "the old value is kept"
     r = _set(cl, "kp", True)
     assert not r.successful, "a bool is no number"
