@@ -22,8 +22,10 @@ costs one check per message):
   and column label, ``dim[0].size`` = the rows kept; the stride is counted across the batches that
   pass, so their kept samples are evenly spaced.
 * **event** topics (``/amb/events``, ``/diagnostics``): every message; the last
-  :data:`EVENT_HISTORY` events are sent again when a client subscribes, so a browser that
-  connects late still lists the ``start`` event (the layout's event table drops repeats).
+  :data:`EVENT_HISTORY` events are sent again when a client subscribes, and before them the
+  session's ``start`` and every cut and restore since (:data:`MILESTONE_KINDS`), so a browser that
+  connects late lists the start and every cut however many events came since (the layout's
+  event table drops repeats).
 * **latched** (``/daq/recording``, published on change): every message, and the latest again
   to each new subscriber.
 
@@ -65,6 +67,9 @@ EVENTS_TOPIC = "/amb/events"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: events kept for late subscribers (the depth of the events topic's transient-local history)
 EVENT_HISTORY = 100
+#: event kinds a late subscriber gets however many events came since: the session's ``start``
+#: and every power cut (and restore) of that session, however old
+MILESTONE_KINDS = ("start", "power_cut", "restore")
 #: wall seconds between two time updates to the app
 TIME_PERIOD_S = 0.05
 DEFAULT_PORT = 8765
@@ -265,6 +270,7 @@ class LiveView:
         self.set_rates(max_rate_hz, batch_row_stride)
         self.history = {EVENTS_TOPIC: collections.deque(maxlen=EVENT_HISTORY),
                         RECORDING_TOPIC: collections.deque(maxlen=1)}
+        self.milestones: list[tuple[bytes, int]] = []     # this session's start, cuts and restores
         self.sim_time_ns = 0
         self._time_cap = RateCap(1.0 / TIME_PERIOD_S, burst=1)
         self.forwarded = collections.Counter()
@@ -307,6 +313,8 @@ class LiveView:
             t_ns = self._event_time(topic, raw)
             if topic in self.history:
                 self.history[topic].append((raw, t_ns))
+            if topic == EVENTS_TOPIC:
+                self._keep_milestone(raw, t_ns)
             self._log(topic, raw, t_ns)
             return
         channel = self.channels[topic]
@@ -329,11 +337,32 @@ class LiveView:
         if self._time_cap.admit(self.clock()):
             self.server.broadcast_time(self.sim_time_ns)
 
+    def _keep_milestone(self, raw, t_ns):
+        """Keep a start, cut or restore event for late subscribers; a start begins a new session."""
+        try:
+            kind = json.loads(self.codec.decode(raw, "std_msgs/msg/String").data).get("kind")
+        except (ValueError, AttributeError):
+            return
+        if kind == "start":
+            self.milestones = []
+        if kind in MILESTONE_KINDS:
+            self.milestones.append((raw, t_ns))
+
+    def replay(self, topic) -> list[tuple[bytes, int]]:
+        """What a new subscriber of ``topic`` gets: for the events, the session's start, cuts and
+        restores older than the kept history, then the last EVENT_HISTORY events; else the kept
+        history (the recorder's latest state)."""
+        kept = list(self.history.get(topic, ()))
+        if topic != EVENTS_TOPIC:
+            return kept
+        recent = {raw for raw, _ in kept}
+        return [m for m in self.milestones if m[0] not in recent] + kept
+
     def tick(self):
         """Send the kept events and recorder state to channels that got a subscriber (adapter timer)."""
         for channel_id in self.listener.take():
             topic = self._topic_of.get(channel_id)
-            for raw, t_ns in list(self.history.get(topic, ())):
+            for raw, t_ns in self.replay(topic):
                 self._log(topic, raw, t_ns, count=False)
 
     def recorder_state(self) -> dict | None:

@@ -208,6 +208,45 @@ def layout_topics(layout) -> tuple[set[str], set[str], set[str]]:
 
 
 # ---- ROS-free parts ----------------------------------------------------------------------------
+def test_a_late_subscriber_gets_the_session_start_and_every_cut():
+    """Issue 19, item 12: a client that subscribes after a long drop (hundreds of contact events
+    since the cut) gets, through the protocol, the session's start and every cut and restore -
+    not only the last EVENT_HISTORY events - and then those last events, once each, in order; an
+    earlier session's events (before the latest start) are not sent."""
+    from amb_daq.live_view import EVENT_HISTORY, EVENTS_TOPIC, LiveView
+    String = TS.types["std_msgs/msg/String"]
+
+    def event(t, kind):
+        return bytes(TS.serialize_cdr(String(data=json.dumps({"t": t, "kind": kind, "cb": -1})),
+                                      "std_msgs/msg/String"))
+    sent = [(0.0, "start"), (0.5, "power_cut"), (0.6, "restore"), (0.7, "start"), (1.0, "power_cut")]
+    sent += [(1.0 + 1e-4 * i, "contact") for i in range(1, 2 * EVENT_HISTORY)]
+    sent += [(2.0, "restore"), (2.5, "power_cut")]
+    sent += [(2.5 + 1e-4 * i, "contact") for i in range(1, 2 * EVENT_HISTORY)]
+    view = LiveView(lambda name: b"", port=free_port())
+    try:
+        for t, kind in sent:
+            view.on_message(EVENTS_TOPIC, event(t, kind))
+        client = FoxgloveClient(view.port)
+        try:
+            client.wait(lambda: any(c["topic"] == EVENTS_TOPIC for c in client.channels.values()), 60,
+                        "the events channel advertised")
+            client.subscribe_all()
+            session = sent[3:]
+            expected = [e for e in session if e[1] != "contact"] + session[-EVENT_HISTORY:]
+
+            def replayed():
+                view.tick()                    # the adapter's timer: replays to new subscribers
+                return client.count(EVENTS_TOPIC) >= len(expected)
+            client.wait(replayed, 60, "the replay of the events")
+            got = [json.loads(m.data) for _, m in client.decoded(EVENTS_TOPIC)]
+            assert [(e["t"], e["kind"]) for e in got] == expected
+        finally:
+            client.close()
+    finally:
+        view.close()
+
+
 def test_batch_thinning_keeps_evenly_spaced_rows_across_batches():
     """Every stride-th control sample survives, also when batches are not multiples of the stride:
     the kept times are those of a grid with spacing stride x Ts (closed form), across batches."""
