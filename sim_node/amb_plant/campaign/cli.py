@@ -156,7 +156,7 @@ def cmd_run(args) -> int:
         _say(str(exc))
         return 3
     except KeyboardInterrupt:
-        _say("interrupted before any drop ran; nothing was written")
+        _say("interrupted before any drop ran; what DIR held is as it was")
         return 130
     finally:
         if engine is not None:
