@@ -275,10 +275,14 @@ def test_speed_topic_names_carry_the_speed_of_that_part(bag):
         assert nm == names
         for part, w in zip(nm, vel):
             n = _stripes(inst, part)
-            assert w >= 0.0          # every part turns forward: magnitude or signed, >= 0
             w_true = _truth_mean_speed(tr, part, t_u - st.window, t_u)
             pitch_time = 2 * math.pi / n / max(abs(w_true), 1e-9)
-            if 3 * pitch_time > st.window or t_u - st.window < tr["t"][0]:
+            few_edges = 3 * pitch_time > st.window or t_u - st.window < tr["t"][0]
+            if math.isnan(w):       # no estimate (no edge yet, first edges after a standstill)
+                assert few_edges, (part, t_u, "NaN although the window holds edges")
+                continue
+            assert w >= 0.0          # every part turns forward: magnitude or signed, >= 0
+            if few_edges:
                 continue            # fewer than three edges in the window: the fallbacks apply
             sl = (tr["t"] >= t_u - st.window - 2 * pitch_time) & (tr["t"] <= t_u)
             alpha = np.max(np.abs(np.gradient(_truth(tr, part, "speed")[sl], tr["t"][sl])))
