@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
+from amb_plant.frames import CB_FRAMES, ROTOR_FRAME
 from amb_plant.sensors import EddyCurrentProbes
 from amb_plant.truth import COLUMN
 
@@ -64,6 +65,11 @@ PART_NAMES = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race", "cb_ri
 PAPER_STRIPE_PARTS = ("rotor", "cb_left_inner_race", "cb_left_intermediate_race")
 #: The races with an IR thermometer.
 TEMPERATURE_NAMES = ("cb_left_inner_race", "cb_right_inner_race")
+#: frames of /amb/frames (amb_plant.frames) the instruments' headers name: an IR thermometer reads
+#: the inner race in its catcher-bearing plane; the stripe sensors' speeds are joint states of the
+#: rotor and the races about the bearing axis, like truth/joint_states (the rotor's nominal frame)
+TEMPERATURE_FRAMES = {"cb_left_inner_race": CB_FRAMES[0], "cb_right_inner_race": CB_FRAMES[1]}
+SPEED_FRAME = ROTOR_FRAME
 DISPLACEMENT_COLUMNS = ("t", "x1", "y1", "x2", "y2")
 PROBE_AXES = ("x1", "y1", "x2", "y2")
 BOARDS = ("mod1", "mod2", "mod3")
@@ -251,7 +257,10 @@ class EdgeSpeedEstimator:
     estimates at the update instants m / update_rate that the block completed. Quantisation:
     an edge is seen at the first sample at or after it, so each edge time is late by [0, 1/fs)
     and a span T between two edges is known to within 1/fs: the estimate over n edges errs by
-    at most omega_avg * (1/fs) / (T - 1/fs) (:meth:`quantisation_bound`).
+    at most omega_avg * (1/fs) / (T - 1/fs) (:meth:`quantisation_bound`). With fewer than two
+    edges in the window (a slow part) the mean over the last pitch is carried from the middle of
+    that pitch to the update instant with the slope of the last two pitch means; the quantisation
+    errors of both means then enter through that slope.
 
     Direction: without a quadrature channel the estimate is the speed magnitude (>= 0): one
     stripe track looks the same turning either way. With one (``feed(t, a, b)``, the partner a
@@ -273,6 +282,7 @@ class EdgeSpeedEstimator:
         self._edges: list[float] = []
         self._senses: list[float] = []      # +1 / -1 per edge (+1 without quadrature)
         self._next_update = None
+        self._t_first = None                # the first sample's time
 
     def quantisation_bound(self, omega_avg, span):
         """Largest error of an estimate made from edges ``span`` seconds apart."""
@@ -280,10 +290,16 @@ class EdgeSpeedEstimator:
         return abs(omega_avg) * q / max(span - q, q)
 
     def _estimate(self, t_u):
+        """The speed at update instant ``t_u``: the mean over the edges in the window, else over
+        the last two edges carried to ``t_u`` (see the comment below); 0 after ``timeout``
+        without an edge (stopped); NaN when there is no estimate - fewer than two edges in the
+        window and fewer than three edges so far (and no timeout yet), or two of the last three
+        more than ``timeout`` apart (the first edges after a standstill say the part moved, not
+        how fast it turns now)."""
         e = self._edges
         hi = np.searchsorted(e, t_u, side="right")
-        if hi == 0:
-            return 0.0
+        if hi == 0:                    # no edge yet: stopped once a timeout has passed without one
+            return 0.0 if t_u - self._t_first > self.timeout else math.nan
         last = e[hi - 1]
         if t_u - last > self.timeout:
             return 0.0
@@ -292,11 +308,18 @@ class EdgeSpeedEstimator:
         if hi - lo >= 2:
             w = pitch * (hi - 1 - lo) / (last - e[lo])
             period = (last - e[lo]) / (hi - 1 - lo)
-        elif hi >= 2:
+        elif hi >= 3 and last - e[hi - 2] <= self.timeout and e[hi - 2] - e[hi - 3] <= self.timeout:
+            # the mean over the last pitch is the speed at its middle, up to 1.5 periods before t_u:
+            # carried to t_u with the slope of the last two pitch means (exact for a constant
+            # acceleration), so a race speeding up slowly reads no late speed. Three edges since a
+            # standstill are needed for that; before, there is no estimate.
             period = last - e[hi - 2]
             w = pitch / period
+            w_prev = pitch / (e[hi - 2] - e[hi - 3])
+            slope = (w - w_prev) / (0.5 * (last - e[hi - 3]))
+            w = max(w + slope * (t_u - 0.5 * (last + e[hi - 2])), 0.0)
         else:
-            return 0.0
+            return math.nan
         overdue = t_u - last
         if overdue > period:           # the next edge is late: the speed is below pitch / overdue
             w = min(w, pitch / overdue)
@@ -312,6 +335,7 @@ class EdgeSpeedEstimator:
         if self._next_update is None:
             self._next_update = math.ceil(t[0] / self.update_period - 1e-9) * self.update_period
             self._prev_level = bool(level[0])   # no edge at the very first sample
+            self._t_first = float(t[0])
         prev = np.concatenate(([self._prev_level], level[:-1]))
         rising = np.flatnonzero(level & ~prev)
         self._edges.extend(t[rising].tolist())
@@ -327,12 +351,12 @@ class EdgeSpeedEstimator:
             times.append(tu)
             speeds.append(self._estimate(tu))
             self._next_update = tu + self.update_period
-        # forget edges no estimate can use any more (keep two for the period fallback)
+        # forget edges no estimate can use any more (keep three for the period fallback and its slope)
         horizon = t[-1] - max(self.window, self.timeout)
         cut = int(np.searchsorted(self._edges, horizon))
-        if cut > 2:
-            del self._edges[: cut - 2]
-            del self._senses[: cut - 2]
+        if cut > 3:
+            del self._edges[: cut - 3]
+            del self._senses[: cut - 3]
         return np.asarray(times), np.asarray(speeds)
 
 
