@@ -13,7 +13,8 @@ from amb_plant.elements.hertz import ball_race_contact, bearing_layer, effective
 from amb_plant.elements.laws import (ball_load, ball_load_reference, cage_speeds, contact_normal_force,
                                      palmgren_torque)
 
-VECTORS = Path(__file__).resolve().parents[3] / "shared" / "vectors" / "amb_equivalent_stiffness.json"
+#: k and c of eq. 4 computed with ROSS, outside this code (how: tests/physics/vectors/README.md).
+VECTORS = Path(__file__).with_name("vectors") / "amb_equivalent_stiffness.json"
 
 
 def test_amb_stiffness_closed_form(params):
@@ -22,14 +23,13 @@ def test_amb_stiffness_closed_form(params):
     mu0, a, n, i0, x0 = 0.4e-6 * math.pi, 1.96e-4, 130, 1.0, 0.25e-3
     assert m.k_x == pytest.approx(mu0 * a * n ** 2 * i0 ** 2 / x0 ** 3, rel=1e-12)
     assert m.k_i == pytest.approx(mu0 * a * n ** 2 * i0 / x0 ** 2, rel=1e-12)
-    assert m.k_x == pytest.approx(2.664e5, rel=1e-3)      # MODEL.md: ~2.7e5 N/m
-    assert m.k_i == pytest.approx(66.6, rel=1e-3)         # MODEL.md: ~67 N/A
+    assert m.k_x == pytest.approx(2.664e5, rel=1e-3)      # docs/model.md §3: 2.664e5 N/m
+    assert m.k_i == pytest.approx(66.6, rel=1e-3)         # docs/model.md §3: 66.60 N/A
     assert m.bias_flux_density == pytest.approx(0.327, rel=1e-2)
 
 
-@pytest.mark.skipif(not VECTORS.exists(), reason="shared/vectors not beside the repo")
 def test_equivalent_stiffness_matches_ross_vectors(params):
-    """Eq. 4 against the values computed independently with ROSS (shared/vectors)."""
+    """Eq. 4 against the values computed independently with ROSS (tests/physics/vectors)."""
     ref = json.loads(VECTORS.read_text())
     m = MagneticBearing.from_params(params)
     assert m.k_x == pytest.approx(ref["kx_N_per_m"], rel=1e-6)
