@@ -4,7 +4,7 @@
 # (NUAA), Table 1 (AMB), Table 2 (rotor and DDCB) and the text of sections 2-4.
 # Units are in the key names, exactly as the paper prints them; amb_params converts every
 # value to SI once, at load. Entries marked ASSUMPTION are not in the paper: each is named here,
-# with the reason for its default, and is a row of the sensitivity table (docs/REPORT, MODEL.md 9).
+# with the reason for its default, and is a row of the sensitivity table (docs/REPORT, docs/model.md §9).
 
 rotor:
   mass_kg: 2.14                      # m_r, Table 2

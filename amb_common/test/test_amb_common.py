@@ -26,5 +26,5 @@ def test_default_parameters_are_the_papers_table_values_in_si():
     p = load_parameters()
     assert p.rotor.mass == 2.14                                  # m_r, Table 2 (kg)
     assert p.amb.air_gap == pytest.approx(0.25e-3, rel=1e-12)    # x0 = 0.25 mm, section 2
-    # k_i = mu0 A N^2 I0 / x0^2 = 1.2566e-6 * 1.96e-4 * 130^2 * 1 / (0.25e-3)^2 = 66.6 N/A (MODEL.md: ~67)
+    # k_i = mu0 A N^2 I0 / x0^2 = 1.2566e-6 * 1.96e-4 * 130^2 * 1 / (0.25e-3)^2 = 66.6 N/A (docs/model.md §3)
     assert current_gain(p.amb) == pytest.approx(66.6, rel=1e-3)

@@ -3,7 +3,7 @@
 "When the barycenter of rotor crosses the vertical axis at the lower point, the AMBs' power is
 assumed to be cut off." What the controller has is the probe signal: the rotor centre seen by the
 probes, the mean of the two probe planes (eq. 7 for the symmetric layout, l_s on both sides),
-projected on the direction of gravity (MODEL.md 2: "lowest point" = furthest along gravity).
+projected on the direction of gravity (docs/model.md §2: "lowest point" = furthest along gravity).
 
 The lowest point is found on the synchronous component of that projection, not on raw samples:
 :class:`~amb_control.synchronous.SynchronousFit` fits a constant + first harmonic over the last

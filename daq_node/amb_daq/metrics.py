@@ -1,4 +1,4 @@
-"""The drop metrics of MODEL.md section 10, from plain arrays (ROS-free, no bag access).
+"""The drop metrics of docs/model.md §10, from plain arrays (ROS-free, no bag access).
 
 Every function takes time histories (s, SI) and the power-cut time ``t_cut``; times in results
 are relative to the cut. ``amb-analyze`` feeds them with what it read from a bag; the lead's

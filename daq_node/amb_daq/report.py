@@ -3,7 +3,7 @@
     amb-analyze bags/<run> [--compare bags/<other>] [--out DIR]
 
 Reads the bags with rosbags (AnyReader, Jazzy typestore; :mod:`amb_daq.bagread`), computes the
-metrics of MODEL.md section 10 with :mod:`amb_daq.metrics` from the bag's messages - the plant's
+metrics of docs/model.md §10 with :mod:`amb_daq.metrics` from the bag's messages - the plant's
 truth batches (``/amb/truth/signals``, the simulation's values) and the instruments (``/daq/*``,
 what the rig would have measured) - and writes PNG figures and ``summary.md`` / ``summary.json``
 into DIR (default ``<first bag>/report``):
@@ -278,7 +278,7 @@ ROWS = [
     ("peak_journal_radius_m", "peak journal radius, probes extrapolated (um)", "daq"),
 ]
 
-#: The paper's value beside each row (MODEL.md section 10): DDCB/SDCB ratio or DDCB value.
+#: The paper's value beside each row (docs/model.md §10): DDCB/SDCB ratio or DDCB value.
 PAPER_TEXT = {
     ("peak_contact_force_N", "sim"): "ratio 0.70-0.80",
     ("peak_journal_radius_m", "sim"): "ratio ~0.70",

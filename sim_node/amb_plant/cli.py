@@ -80,7 +80,7 @@ def build_parser():
     ap.add_argument("--report", type=Path, default=None, metavar="PATH",
                     help="with --ensemble: Markdown report, DDCB beside SDCB beside the paper")
     ap.add_argument("--sensitivity", action="store_true",
-                    help="with --report: add ensembles over the named assumptions (MODEL.md 9)")
+                    help="with --report: add ensembles over the named assumptions (docs/model.md §9)")
     ap.add_argument("--quiet", action="store_true", help="no progress display")
     return ap
 

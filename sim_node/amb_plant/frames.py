@@ -1,4 +1,4 @@
-"""The frames the truth topics name, placed by the paper's geometry (MODEL.md 2; no rclpy).
+"""The frames the truth topics name, placed by the paper's geometry (docs/model.md §2; no rclpy).
 
 All frames are fixed to the housing (``amb_housing``): x, y the AMB axes (gravity acts along
 -(g_x, g_y), 45 deg between -x and -y), z the bearing axis, origin on it at the rotor's mass-centre

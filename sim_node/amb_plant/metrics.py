@@ -1,4 +1,4 @@
-"""Figures of merit of a drop (MODEL.md section 10), from truth time histories.
+"""Figures of merit of a drop (docs/model.md §10), from truth time histories.
 
 Every function takes plain arrays: times relative to the power cut (s) and columns of
 :data:`amb_plant.truth.TRUTH_COLUMNS`, so the same code serves ``amb-drop`` (in-process
@@ -15,7 +15,7 @@ from scipy.optimize import curve_fit
 
 from .truth import COLUMN
 
-#: The paper's reported values (MODEL.md section 10), the reports' "paper" columns.
+#: The paper's reported values (docs/model.md §10), the reports' "paper" columns.
 PAPER = {
     "orbit_angular_range_deg": {"ddcb": 120.0, "sdcb": 270.0},
     "ratio_peak_journal_radius": 0.70,          # "vibration amplitude ~30 % lower with DDCB"

@@ -1,6 +1,6 @@
 """Convergence: tightening the tolerance tenfold leaves the reported figures in place.
 
-The drop is chaotic (MODEL.md 9), so single runs are compared through ensemble medians over
+The drop is chaotic (docs/model.md §9), so single runs are compared through ensemble medians over
 seeds: the smooth figures (spin-up times, speed ratio, heat energies, end speed) must move less
 than 2 %, the chaotic ones (peak force, peak radius, orbit angular range) less than 10 %.
 Both may also move by the statistical allowance below.

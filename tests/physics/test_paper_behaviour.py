@@ -1,4 +1,4 @@
-"""What the paper reports (MODEL.md 10), from small ensembles, with bands set by the paper's values,
+"""What the paper reports (docs/model.md §10), from small ensembles, with bands set by the paper's values,
 the ensemble's own spread and closed forms.
 
 The stated model is not tuned to the paper's numbers (README, "Results"): where it differs, the

@@ -3,7 +3,7 @@
 ``derivative(t, y, p, u, mode, dydt, aux)`` fills dy/dt and the auxiliary outputs (forces,
 powers, ball statistics) for one state. Layout of y, p, u and aux: :mod:`amb_plant.model.layout`.
 
-Physics, per the paper and ``MODEL.md``:
+Physics, per the paper and ``docs/model.md``:
 
 * rigid 4-DOF rotor (eq. 6) with gyroscopic coupling +-omega J_z, stations x(z) = x + z theta_y,
   y(z) = y - z theta_x; moments of a force at z: M_x = -z F_y, M_y = z F_x; (x, y) is the
