@@ -41,7 +41,7 @@ def controller_specs(params, with_rate: bool = True) -> list[Spec]:
     c = params.controller
     specs = [
         Spec("controller_type", str, "pid", "", "control law: the paper's PID (kp ... below), or a "
-             "transfer_function / state_space from controller_file (README, controllers from a file)",
+             "transfer_function / state_space from controller_file (docs/qualification.md)",
              choices=CONTROLLER_TYPES, read_only=True),
         Spec("controller_file", str, "", "", "controller file (YAML: type, domain, discretisation, num/den or "
              "A/B/C/D, channels) for controller_type transfer_function or state_space", read_only=True),

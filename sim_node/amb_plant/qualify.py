@@ -60,7 +60,7 @@ ORBIT_ZONES = (("A", 0.3), ("B", 0.4), ("C", 0.5))
 GUARD_FRACTION = 0.5
 #: lift-off: settled when the probe-plane radius stays within this share of c_min of its final value
 SETTLE_FRACTION = 0.1
-#: the magnet model the report compares with the paper's linear one (named assumptions, README):
+#: the magnet model the report compares with the paper's linear one (named assumptions, docs/model.md §9):
 #: the differential pair, iron saturating at 1.2 T, a 48 V amplifier on coils of 1 ohm
 NONLINEAR_VARIANT = {"amb.force_model": "nonlinear", "amb.saturation_flux_density_T": 1.2,
                      "amb.amplifier_voltage_limit_V": 48.0, "amb.coil_resistance_ohm": 1.0}

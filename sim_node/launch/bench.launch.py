@@ -10,7 +10,7 @@ daq (true | false), foxglove (false | true: daq_node's foxglove_bridge, the Foxg
 foxglove_port (8765), foxglove_address (127.0.0.1; another address, given here on purpose,
 serves the live view to other machines). Ctrl-C stops every node (launch sends SIGINT to each).
 
-Network as with amb-bench (sim_node.bringup.network_env, README "Network"): closed to other
+Network as with amb-bench (sim_node.bringup.network_env, docs/bench.md "Network"): closed to other
 machines by default - ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the installed
 config/fastdds_localhost.xml (loopback and shared memory only) as Fast DDS profile; launched with
 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (or a peer in ROS_STATIC_PEERS) the bench is open.

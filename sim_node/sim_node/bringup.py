@@ -134,7 +134,7 @@ class Bench:
         if "sim_node" in self.nodes and "daq_node" in self.nodes:
             # the plant's sample 0 waits for the recorder's truth/loop reader: its ring starts there
             self.sets.setdefault("sim_node.startup_recorders", 1)
-        # closed to other machines unless env opens it on purpose (network_env, README "Network")
+        # closed to other machines unless env opens it on purpose (network_env, docs/bench.md "Network")
         self.env = network_env({**os.environ, **(env or {})})
         self.env["PYTHONUNBUFFERED"] = "1"
         self.out = out
@@ -293,7 +293,7 @@ def _port(text: str) -> int:
 
 
 def foxglove_bridge_sets(args, sets: dict) -> list[str]:
-    """--foxglove [PORT] / --foxglove-address: the live view's node and its parameters (README, Foxglove).
+    """--foxglove [PORT] / --foxglove-address: the live view's node and its parameters (docs/bench.md, Foxglove).
 
     The address flag is the on-purpose switch: only with it may the server bind to an address
     that is not loopback (foxglove_bridge refuses one otherwise, like the closed DDS network).

@@ -3,7 +3,7 @@
 Closed by default (:func:`network_env`): discovery on the machine only
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and Fast DDS transports on loopback and shared memory
 only (``config/fastdds_localhost.xml``). ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, or a peer in
-ROS_STATIC_PEERS, opens it on purpose (README, "Network").
+ROS_STATIC_PEERS, opens it on purpose (docs/bench.md, "Network").
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def _static_peers(env) -> list[str]:
 
 
 def bench_is_open(env) -> bool:
-    """Whether ``env`` opens the bench to other machines on purpose (README, "Network").
+    """Whether ``env`` opens the bench to other machines on purpose (docs/bench.md, "Network").
 
     Open: a discovery range other than LOCALHOST or OFF (SUBNET, SYSTEM_DEFAULT, and an empty
     value, which rcl reads as SUBNET), or a peer in ROS_STATIC_PEERS that is not this machine's

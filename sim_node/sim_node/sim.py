@@ -245,7 +245,7 @@ class SimNode:
             self.inbox = lockstep.Inbox(node, Float64MultiArray, lockstep.COMMAND_TOPIC, lockstep.LOOP_QOS)
 
         # topics this plant must be the only writer of (or share with exactly one controller):
-        # a second writer is a second bench on the domain (README, "one bench per domain")
+        # a second writer is a second bench on the domain (docs/bench.md, "One bench per domain")
         self._single_writer_topics = [self.clock_pub.topic_name]
         if not self.embedded:
             self._single_writer_topics += [self.sensor_pub.topic_name, self.inbox.sub.topic_name]
