@@ -31,7 +31,7 @@ $(STAMP): requirements.txt constraints.txt amb_common/setup.py sim_node/setup.py
 	@echo "setup: $(VENV) ready"
 
 test: setup
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -rs tests
 
 demo: setup
 	$(BIN)/amb-bench demo

@@ -11,8 +11,9 @@ REPO = Path(__file__).resolve().parents[2]
 
 # Names of the project's former outside companions (a directory beside the checkout); written split
 # so that this file does not match itself.
-OUTSIDE = [re.compile(p) for p in (r"\.\./" + "shared", r"\b" + "shared/", r"\bMODEL" + r"\.md",
-                                   r"\bINTERFACES" + r"\.md", r"\bseeds/0")]
+SHARED = "sha" + "red"
+OUTSIDE = [re.compile(p) for p in (r"\.\./" + SHARED, r"\b" + SHARED + "/", r"\bMODEL" + r"\.md",
+                                   r"\bINTERFACES" + r"\.md", r"\bseeds" + "/0")]
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
