@@ -304,9 +304,6 @@ class GraphReader:
 
 def graph_page() -> str:
     """Start `amb-bench up`, read its graph and parameters, stop it; the page's text."""
-    if "ROS_DOMAIN_ID" not in os.environ:
-        raise SystemExit("generate.py: set ROS_DOMAIN_ID to a free domain id for the bench the graph "
-                         "part starts (e.g. ROS_DOMAIN_ID=97)")
     bench = subprocess.Popen([str(BIN / "amb-bench"), "up"], cwd=REPO, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True, start_new_session=True)
     reader = GraphReader()
@@ -468,6 +465,11 @@ def main(argv=None) -> int:
     if bad or not parts:
         print(f"generate.py: --only = {a.only!r} is not accepted: accepted a comma list of paper, graph, json",
               file=sys.stderr)
+        return 2
+    domain = os.environ.get("ROS_DOMAIN_ID", "")
+    if "graph" in parts and not (domain.isdigit() and 0 <= int(domain) <= 232):
+        print(f"generate.py: ROS_DOMAIN_ID = {domain!r} is not accepted: accepted a free domain id in [0, 232] "
+              f"for the bench the graph part starts (e.g. ROS_DOMAIN_ID=97)", file=sys.stderr)
         return 2
     stale = 0
     for path, text in pages(parts).items():

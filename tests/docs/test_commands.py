@@ -9,6 +9,7 @@ Conventions of the pages (README.md, "Conventions of these pages", says the same
   reason: commands of a ROS 2 install, a cluster, a long run);
 * a block whose first line is ``# run:`` is also run for real, line by line, in a fresh directory
   (``.venv/bin/`` resolved to this checkout's), and each line must exit 0;
+* a path of the repository on a line (``docs/...``, ``sim_node/...``) must exist;
 * a ```python block's imports run (the names it imports exist); a ```yaml block parses.
 
 Any other command in a bash block fails the test: mark its block, or make it the project's.
@@ -22,8 +23,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
+
+from amb_control.lti import load_controller_file
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -90,6 +94,9 @@ def _check_line(line, helps):
     assert found is not None, (f"`{line}` is not one of the project's commands: mark its block "
                                f"`# not run: <reason>` or change it")
     tool, sub, rest = found
+    for t in rest:
+        if re.match(r"(docs|amb_common|sim_node|controller_node|daq_node|bench|tests)/", t):
+            assert (REPO / t).exists(), f"`{line}`: {t} is not in the repository"
     key = (tool, sub)
     if key not in helps:
         helps[key] = _help(tool, sub)
@@ -131,3 +138,15 @@ def test_the_pages_have_command_blocks():
     """The test above sees the pages' blocks (a broken fence pattern would make it pass vacuously)."""
     langs = [p.values[0] for p in _blocks()]
     assert langs.count("bash") >= 8 and "python" in langs and "yaml" in langs
+
+
+def test_the_example_controller_file_is_the_papers_pid():
+    """docs/examples/paper_pid_tf.yaml, which the README qualifies, loads as a transfer function and
+    has the PID's frequency response: G_a (Kp + Ki/s + Kd s/(1 + tau_d s)) at 200 Hz, Table 1's gains."""
+    design = load_controller_file(REPO / "docs" / "examples" / "paper_pid_tf.yaml", 1e-5, "transfer_function")
+    assert design is not None
+    tree = yaml.safe_load((REPO / "docs" / "examples" / "paper_pid_tf.yaml").read_text())
+    s = 2j * np.pi * 200.0
+    law = np.polyval(tree["num"], s) / np.polyval(tree["den"], s)
+    pid = 0.4 * (2.3 + 10.0 / s + 1.4e-3 * s / (1 + 7e-5 * s))
+    assert abs(law - pid) / abs(pid) < 1e-3      # the file's coefficients are rounded to 4 digits

@@ -56,3 +56,13 @@ def test_bad_part_is_refused_with_one_line():
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [
         "generate.py: --only = 'topics' is not accepted: accepted a comma list of paper, graph, json"]
+
+
+def test_graph_part_without_a_domain_is_refused_before_any_bench_starts():
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    p = subprocess.run([sys.executable, str(GENERATOR), "--check", "--only", "graph"], capture_output=True,
+                       text=True, timeout=TIMEOUT_S, env=env)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        "generate.py: ROS_DOMAIN_ID = '' is not accepted: accepted a free domain id in [0, 232] for the bench "
+        "the graph part starts (e.g. ROS_DOMAIN_ID=97)"]
