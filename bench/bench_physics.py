@@ -191,7 +191,7 @@ def main(argv=None):
               f"{duration / wall:.2f} simulated s per wall s   "
               f"[{evals} rhs evals, {steps} steps, {events} events, {wall / evals * 1e6:.2f} us/eval]")
     print(f"full model DDCB, median over seeds {list(DROP_SEEDS)}: {float(np.median(rates)):.2f} simulated s "
-          f"per wall s (range {min(rates):.2f}-{max(rates):.2f})   target >= 3 (issue 11; not reached, see README)")
+          f"per wall s (range {min(rates):.2f}-{max(rates):.2f})   target >= 3 (not reached, see docs/benchmarks.md)")
     params, cut = cuts[DROP_SEEDS[0]]       # the scipy comparisons start from the first seed's cut
 
     results = {}

@@ -34,7 +34,7 @@
 /**/controller_node:
   ros__parameters:
     controller_type: pid          # pid (the paper's, gains below) | transfer_function | state_space
-    controller_file: ""           # the law of transfer_function / state_space (README, controllers from a file)
+    controller_file: ""           # the law of transfer_function / state_space (docs/qualification.md)
     # PID gains and amplifier: defaults from paper.yaml (controller.*, amb.bias_current_A); set
     # them here only to depart from the paper, e.g.
     #   kp: 2.3                     # V/V      ki_per_s: 10.0   # 1/s     kd_s: 0.0014   # s

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  Fast DDS transports of the closed bench (the default; README, "Network"). Every participant of
+  Fast DDS transports of the closed bench (the default; docs/bench.md, "Network"). Every participant of
   a process that loads this file listens and sends on the loopback interface and on shared
   memory only, so no host elsewhere can reach it - not even a node that names this machine's
   address in ROS_STATIC_PEERS. Discovery stays on the machine through

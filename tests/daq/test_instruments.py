@@ -179,7 +179,7 @@ def _quadrature_run(omega_of_t, theta, fs=100e3, n=8, t_end=0.06, partner=True):
 def test_quadrature_pair_gives_the_sign_of_the_speed(omega):
     """A shaft at constant omega: with the partner a quarter pitch behind, every estimate once two
     edges are in (t > 3 pitch times) is omega within the quantisation bound, sign included;
-    without the partner it is |omega| (the magnitude the README documents)."""
+    without the partner it is |omega| (the magnitude docs/daq.md documents)."""
     pitch_time = 2 * math.pi / 8 / abs(omega)
     est, tu, w = _quadrature_run(None, lambda t: omega * t)
     m = tu > 3 * pitch_time

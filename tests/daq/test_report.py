@@ -89,7 +89,7 @@ def test_report_figures_and_summary_recomputed_from_the_bag(bags, tmp_path, para
         assert s["max_temperature_rise_K"] == pytest.approx(T[t >= t_cut].max() - np.interp(t_cut, t, T))
         assert s["inner_race_spin_up_s"] == pytest.approx(_spin_up(col, t_cut, params), abs=1.5e-5)
         # t_bo and the steady ratio: the fitted approach on the speeds this test decoded from the bag
-        # (the report must read the same rows), near the viscous torque balance's 0.142 (README)
+        # (the report must read the same rows), near the viscous torque balance's 0.142 (docs/results.md)
         mid, inner = col["left_intermediate_race_speed"], col["left_inner_race_speed"]
         fit = intermediate_race_approach(t - t_cut, inner, mid)
         if cb == "sdcb":

@@ -1,7 +1,7 @@
 """Network: two network namespaces joined by a veth pair, both made by the test (addresses from
 TEST-NET-1, 192.0.2.0/24, which exist only inside these namespaces and are never routed).
 
-* distributed on purpose (README: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and the same ROS_DOMAIN_ID on
+* distributed on purpose (docs/bench.md: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and the same ROS_DOMAIN_ID on
   both): controller_node in one namespace, sim_node and daq_node in the other; the loop levitates
   across the veth, /amb/fail from the controller's side drops the rotor, the DAQ records it;
 * the default, closed bench (localhost-only discovery, Fast DDS on loopback and shared memory
@@ -269,7 +269,7 @@ OURS = str(localhost_profile_file())
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, True),
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}, True),
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "127.0.0.1;localhost"}, True),
-    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, False),              # the README's way to open it
+    ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, False),              # the documented way to open it (docs/bench.md)
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}, False),
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": ""}, False),                    # rcl reads an empty value as SUBNET
     ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "192.0.2.7"}, False),

@@ -1,7 +1,7 @@
 """What the paper reports (docs/model.md §10), from small ensembles, with bands set by the paper's values,
 the ensemble's own spread and closed forms.
 
-The stated model is not tuned to the paper's numbers (README, "Results"): where it differs, the
+The stated model is not tuned to the paper's numbers (docs/results.md): where it differs, the
 band says by how much it may, and the quantitative comparison is the ensemble report
 (docs/REPORT.md). Seeds 0-3, 0.3 s after the cut. Measured today (DDCB / SDCB): peak contact force
 285-344 / 450-453 N, t_bi 34.9-36.1 / 36.8-37.7 ms, t_bo 0.54-0.67 s and steady speed ratio
@@ -60,7 +60,7 @@ def test_intermediate_race_spins_up_later_and_runs_at_a_fraction_of_the_inner_ra
     so t_bo = t0 + tau ln 20 ~ 0.7 s, 3-4x the paper's simulation - the band records that
     disagreement, it does not hide it (the old reading, 95 % of the last 0.1 s's mean, gave 0.23 s
     here only because these records are 0.3 s long). The steady ratio is the viscous torque
-    balance's 0.142 (README), below the paper's 0.17 but within a factor of two. From these 0.3 s
+    balance's 0.142 (docs/results.md), below the paper's 0.17 but within a factor of two. From these 0.3 s
     records it is an extrapolation (they show ~70 % of the approach, and each seed's bouncing drives
     the race differently at first): the seeds' fits spread by ~10 % (0.123-0.136), all below the
     closed form, so the band is 15 % of the median. SDCB has no intermediate race."""

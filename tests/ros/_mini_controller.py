@@ -1,5 +1,5 @@
 """A minimal third-party controller for the hardware-in-the-loop contract, written from the
-contract alone (README, "The hardware-in-the-loop contract"): it does not use controller_node, amb_control or sim_node code.
+contract alone (docs/bench.md, "The hardware-in-the-loop contract"): it does not use controller_node, amb_control or sim_node code.
 
 Per axis: e = 2.5 V - v, a PID in plain floats (backward-Euler integral, filtered derivative),
 amplifier 0.4 A/V, saturation 1 A. Replies [k, t, i_x1, i_y1, i_x2, i_y2, 1, 1, 1, 1] for each

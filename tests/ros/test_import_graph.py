@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-#: the Python packages of the four ROS packages (README, "Layout")
+#: the Python packages of the four ROS packages (docs/architecture.md)
 PYTHON_PACKAGES = {"amb_params": "amb_common", "amb_ros": "amb_common", "amb_control": "controller_node",
                    "controller_node": "controller_node", "amb_plant": "sim_node", "sim_node": "sim_node",
                    "amb_daq": "daq_node", "daq_node": "daq_node"}

@@ -1,4 +1,4 @@
-"""The ROS install path installs everything the packages' code imports (README, "With a ROS 2 Jazzy
+"""The ROS install path installs everything the packages' code imports (docs/bench.md, "With a ROS 2 Jazzy
 install").
 
 On a ROS machine `rosdep install` reads the package.xml files and `pip install -r
@@ -91,7 +91,7 @@ def test_ros_pip_requirements_are_pinned_as_the_venv():
         assert constraints.get(dist) == version, f"{dist}=={version}: constraints.txt pins {constraints.get(dist)}"
 
 
-def test_readme_gives_the_install_steps_of_the_ros_path():
-    text = (ROOT / "README.md").read_text()
+def test_docs_give_the_install_steps_of_the_ros_path():
+    text = (ROOT / "docs" / "bench.md").read_text()
     assert "rosdep install --from-paths ros_ws/src" in text
     assert "pip install -r requirements-ros.txt" in text

@@ -1,7 +1,7 @@
 """The workspace's packages form a DAG, their package.xml says what their code imports, and the
 lower packages work with the higher ones absent.
 
-Layering (README, "Layout"): amb_common (amb_params, amb_ros) <- controller_node (amb_control,
+Layering (docs/architecture.md): amb_common (amb_params, amb_ros) <- controller_node (amb_control,
 controller_node) <- sim_node (amb_plant, sim_node) <- daq_node (amb_daq, daq_node). colcon cannot
 order a cycle, and a module that imports a package its package.xml does not name works here only
 because `make setup` installs every package into one venv; on a ROS machine it breaks.
