@@ -51,8 +51,9 @@ NODES = ("/amb/sim_node", "/amb/controller_node", "/amb/daq_node")
 #: the generic services rclpy gives every node; listed once instead of per node
 PARAMETER_SERVICES = ("describe_parameters", "get_parameter_types", "get_parameters", "list_parameters",
                       "set_parameters", "set_parameters_atomically", "get_type_description")
-#: topics rclpy itself creates on every node
-RCL_TOPICS = ("/rosout", "/parameter_events")
+#: topics rclpy itself creates on every node, and /tf_static, which sim_node publishes only where
+#: tf2_msgs is installed (a ROS install, not the PyPI wheels): the page is the same on both
+RCL_TOPICS = ("/rosout", "/parameter_events", "/tf_static")
 #: wall-clock limits (s) of the waits on the bench; generous: the machine may be loaded
 STARTUP_S = 240.0
 STOP_S = 60.0
@@ -342,8 +343,9 @@ def graph_page() -> str:
            "Read over DDS from a bench started with `amb-bench up` (sim_node, controller_node, daq_node in "
            "namespace `amb`, the parameters of `sim_node/config/bench.yaml`), once daq_node reports "
            "`armed`. Topics are those the three nodes publish or subscribe to (besides rclpy's own "
-           "`/rosout` and `/parameter_events`); QoS is what their publishers offer (the depths are "
-           "in the contract, `amb_common/amb_ros/lockstep.py`). What each topic carries: "
+           "`/rosout` and `/parameter_events`; sim_node also publishes `/tf_static` where tf2_msgs is "
+           "installed); QoS is what their publishers offer (the depths are in the contract, "
+           "`amb_common/amb_ros/lockstep.py`). What each topic carries: "
            "[bench.md](../bench.md).\n\n## Topics\n\n",
            table(("topic", "type", "published by", "read by", "QoS offered"), rows),
            "\n## Services\n\nBesides these, every node serves the standard parameter services ("
