@@ -56,3 +56,9 @@ def test_relative_links_resolve(page):
         if not (page.parent / path).exists():
             broken.append(target)
     assert not broken, f"{page.relative_to(REPO)}: links to missing files: {broken}"
+
+
+def test_readme_is_an_introduction_of_at_most_150_lines():
+    """Issue 22: a newcomer reads the README in five minutes; the reference lives in docs/."""
+    lines = (REPO / "README.md").read_text(encoding="utf-8").splitlines()
+    assert len(lines) <= 150, f"README.md has {len(lines)} lines; move reference text into docs/"
