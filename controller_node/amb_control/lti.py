@@ -7,6 +7,7 @@ control current i_c (A) -- the amplifier gain is part of the law, the amplifier'
     type: transfer_function     # or state_space
     domain: s                   # s: continuous, discretised at the sample rate; z: discrete, as is
     discretisation: tustin      # domain s only: tustin (optional prewarp_hz) | zoh
+    sample_rate_hz: 100000      # domain z only, required: the rate the law was discretised at
     num: [b_m, ..., b_0]        # highest power first (of s, or of z)
     den: [a_n, ..., a_0]
     channels: all               # or a mapping x1, y1, x2, y2 -> {num, den} (or {A, B, C, D})
@@ -17,6 +18,12 @@ Conversion and discretisation are scipy.signal's: ``tf2ss`` (controllable canoni
 ``cont2discrete`` (``bilinear`` for tustin, ``zoh``). Tustin with a prewarp frequency w_p maps
 s -> (w_p / tan(w_p Ts / 2)) (z - 1)/(z + 1), i.e. scipy's bilinear map with the sample time
 T' = 2 tan(w_p Ts / 2) / w_p, so the discrete response equals the continuous one exactly at w_p.
+
+A z-domain law is a difference equation: it means what it does only at the rate it was
+discretised at, so ``sample_rate_hz`` is required with ``domain: z`` and must equal the loop's
+rate (:func:`check_sample_time`, called by every placement that runs a design: the embedded
+controller, controller_node's core); a law discretised at 10 kHz run at 100 kHz would otherwise
+respond ten times too fast and still look "stable".
 
 Refused (:class:`ControllerFileError`, one line naming the entry): unknown keys, missing entries,
 non-finite numbers, wrong matrix sizes, an improper (non-causal) transfer function, a zero
@@ -46,7 +53,9 @@ DOMAINS = ("s", "z")
 DISCRETISATIONS = ("tustin", "zoh")
 #: highest controller order (states per axis) a file may give
 MAX_ORDER = 20
-_TOP_KEYS = {"type", "domain", "discretisation", "prewarp_hz", "channels", "description"}
+_TOP_KEYS = {"type", "domain", "discretisation", "prewarp_hz", "sample_rate_hz", "channels", "description"}
+#: relative tolerance of a z-domain law's sample_rate_hz against the loop's rate (rounding of 1/Ts)
+RATE_TOLERANCE = 1e-9
 _LAW_KEYS = {"transfer_function": ("num", "den"), "state_space": ("A", "B", "C", "D")}
 #: |pole| above this counts as outside the unit circle (an integrator at z = 1 rounds to 1 +- 1e-15)
 UNSTABLE_MARGIN = 1e-9
@@ -257,10 +266,21 @@ def design_from_mapping(tree, sample_time: float, source: str = "<mapping>", exp
             nyquist = 0.5 / sample_time
             if not 0.0 < prewarp < nyquist:
                 raise _fail(source, "prewarp_hz", prewarp, f"accepted (0, {nyquist:g}) Hz (below Nyquist)")
+        if "sample_rate_hz" in tree:
+            raise _fail(source, "sample_rate_hz", tree["sample_rate_hz"], "applies to domain z only (a domain s "
+                        "law is discretised at the loop's rate)")
     else:
         for key, value in (("discretisation", method), ("prewarp_hz", prewarp)):
             if value is not None:
                 raise _fail(source, key, value, "applies to domain s only (a z-domain law is used as is)")
+        rate = tree.get("sample_rate_hz")
+        if rate is None:
+            raise _fail(source, "sample_rate_hz", rate, f"required for domain z: the rate the law was discretised "
+                        f"at (the loop runs at {1.0 / sample_time:g} Hz)")
+        rate = _number(source, "sample_rate_hz", rate)
+        if not rate > 0.0:
+            raise _fail(source, "sample_rate_hz", rate, "must be > 0 Hz")
+        _check_rate(source, rate, sample_time)
     description = tree.get("description", "")
     if not isinstance(description, str):
         raise _fail(source, "description", description, "expected a text")
@@ -302,6 +322,23 @@ def design_from_mapping(tree, sample_time: float, source: str = "<mapping>", exp
         laws.append(law)
     return LtiDesign(source, kind, domain, method if domain == "s" else None, prewarp if domain == "s" else None,
                      float(sample_time), tuple(laws), description)
+
+
+def _check_rate(source, rate_hz: float, sample_time: float) -> None:
+    loop = 1.0 / sample_time
+    if abs(rate_hz - loop) > RATE_TOLERANCE * loop:
+        raise _fail(source, "sample_rate_hz", rate_hz, f"the law is discrete at {rate_hz:g} Hz but the loop samples "
+                    f"at {loop:g} Hz: discretise it at {loop:g} Hz or give it as domain s")
+
+
+def check_sample_time(design: "LtiDesign", sample_time: float) -> None:
+    """Refuse (:class:`ControllerFileError`, one line) a design made for another sample time than
+    the loop's: a z-domain law's ``sample_rate_hz``, or a domain-s law discretised at another rate."""
+    if abs(design.sample_time - sample_time) > RATE_TOLERANCE * sample_time:
+        if design.domain == "z":
+            _check_rate(design.source, 1.0 / design.sample_time, sample_time)
+        raise ControllerFileError(f"controller file {design.source}: discretised at {1.0 / design.sample_time:g} Hz, "
+                                  f"the loop samples at {1.0 / sample_time:g} Hz")
 
 
 def load_controller_file(path, sample_time: float, expected_type: str | None = None) -> LtiDesign:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from amb_control import DiscretePid, PidGains, PowerRelay, static_control_current
-from amb_control.lti import LtiController, LtiDesign
+from amb_control.lti import LtiController, LtiDesign, check_sample_time
 
 #: PidGains fields a controller from a file uses (its law replaces Kp, Ki, Kd, tau_d and G_a)
 FILE_LAW_FIELDS = ("setpoint", "current_limit")
@@ -93,9 +93,7 @@ class ControllerCore:
         self.sample_time = self.gains.sample_time
         self.design = design
         if design is not None:
-            if abs(design.sample_time - self.sample_time) > 1e-12 * self.sample_time:
-                raise ValueError(f"controller file discretised at {design.sample_time:g} s, the loop samples "
-                                 f"every {self.sample_time:g} s")
+            check_sample_time(design, self.sample_time)     # ControllerFileError (a ValueError), one line
             self.law = LtiController(design, self.gains.setpoint, self.gains.current_limit)
         else:
             self.law = DiscretePid(self.gains)

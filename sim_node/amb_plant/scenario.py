@@ -15,7 +15,7 @@ import numpy as np
 
 from amb_control import DiscretePid, PidGains, PowerRelay, pid_compiled, static_control_current
 from amb_control.relay import LOCK_PATIENCE_REVOLUTIONS
-from amb_control.lti import LtiController
+from amb_control.lti import LtiController, check_sample_time
 
 from .elements.amb import CoilAmplifier, MagneticBearing
 
@@ -41,6 +41,7 @@ class EmbeddedController:
         if design is None:
             self.law = DiscretePid(self.gains)
         else:
+            check_sample_time(design, self.sample_time)     # a law made for another rate is refused here too
             self.law = LtiController(design, self.gains.setpoint, self.gains.current_limit)
         self.relay = PowerRelay.from_params(params, self.gains, immediate_cut)
         self.probes = EddyCurrentProbes.from_params(params, self.sample_time, np.random.default_rng(seed))

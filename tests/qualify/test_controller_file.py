@@ -7,9 +7,12 @@ import math
 import numpy as np
 import pytest
 import yaml
+from scipy import signal
 
 from amb_control import DiscretePid, PidGains, static_control_current
 from amb_control.lti import ControllerFileError, LtiController, design_from_mapping, load_controller_file
+from amb_plant.scenario import EmbeddedController
+from controller_node.controller_core import ControllerCore
 
 TS = 1e-5
 
@@ -71,16 +74,16 @@ def test_zoh_is_step_invariant():
 
 def test_z_domain_and_state_space_are_used_as_given():
     num, den = [0.5, -0.4], [1.0, -0.9]
-    law = design_from_mapping({"type": "transfer_function", "domain": "z", "num": num, "den": den}, TS).laws[0]
+    law = design_from_mapping({"type": "transfer_function", "domain": "z", "sample_rate_hz": 1e5, "num": num, "den": den}, TS).laws[0]
     z = np.exp(1j * 0.3)
     assert law.frequency_response(0.3 / TS, TS) == pytest.approx(np.polyval(num, z) / np.polyval(den, z))
-    ss = design_from_mapping({"type": "state_space", "domain": "z", "A": [[0.9]], "B": [1.0], "C": [0.05],
+    ss = design_from_mapping({"type": "state_space", "domain": "z", "sample_rate_hz": 1e5, "A": [[0.9]], "B": [1.0], "C": [0.05],
                               "D": [[0.5]]}, TS).laws[0]
     assert ss.frequency_response(0.3 / TS, TS) == pytest.approx(np.polyval(num, z) / np.polyval(den, z))
 
 
 def test_per_channel_laws():
-    tree = {"type": "transfer_function", "domain": "z",
+    tree = {"type": "transfer_function", "domain": "z", "sample_rate_hz": 1e5,
             "channels": {ax: {"num": [g], "den": [1.0]} for ax, g in zip(("x1", "y1", "x2", "y2"), (1, 2, 3, 4))}}
     law = LtiController(design_from_mapping(tree, TS), 0.0, 100.0)
     np.testing.assert_allclose(law.update([-1.0] * 4), [1, 2, 3, 4])
@@ -117,10 +120,10 @@ def test_an_unstable_controller_is_accepted_and_reported():
     ({**_tf([1.0], [1.0, 1.0]), "gain": 2}, "gain", "unknown key"),
     ({**_tf([1.0], [1.0, 1.0]), "discretisation": "euler"}, "discretisation", "tustin or zoh"),
     (_tf([1.0], [1.0, 1.0], prewarp_hz=60000.0), "prewarp_hz", "below Nyquist"),
-    ({"type": "state_space", "domain": "z", "A": [[1, 0], [0, 1]], "B": [1], "C": [1, 0], "D": [[0]]}, "B",
+    ({"type": "state_space", "domain": "z", "sample_rate_hz": 1e5, "A": [[1, 0], [0, 1]], "B": [1], "C": [1, 0], "D": [[0]]}, "B",
      "expected 2 numbers"),
-    ({"type": "state_space", "domain": "z", "A": [[1, 0], [0]], "B": [1, 1], "C": [1, 0]}, "A", "2 x 2 matrix"),
-    ({"type": "transfer_function", "domain": "z", "channels": {"x1": {"num": [1], "den": [1]}}}, "channels",
+    ({"type": "state_space", "domain": "z", "sample_rate_hz": 1e5, "A": [[1, 0], [0]], "B": [1, 1], "C": [1, 0]}, "A", "2 x 2 matrix"),
+    ({"type": "transfer_function", "domain": "z", "sample_rate_hz": 1e5, "channels": {"x1": {"num": [1], "den": [1]}}}, "channels",
      "missing channel y1"),
     ({"type": "transfer_function", "domain": "q", "num": [1], "den": [1]}, "domain", "choose s"),
     ({"type": "pid", "domain": "s"}, "type", "transfer_function or state_space"),
@@ -141,3 +144,50 @@ def test_the_file_type_must_match_controller_type(tmp_path):
     path.write_text(yaml.safe_dump(_tf([1.0], [1.0, 1.0])))
     with pytest.raises(ControllerFileError, match="entry 'type' = 'transfer_function' .* controller_type is state_space"):
         load_controller_file(path, TS, expected_type="state_space")
+
+
+def _z_pid(c, rate_hz):
+    """The paper's PID discretised (Tustin) at ``rate_hz`` by scipy, as a domain-z file law."""
+    num, den = _pid_num_den(c)
+    nz, dz, _ = signal.cont2discrete((num, den), 1.0 / rate_hz, method="bilinear")
+    return {"type": "transfer_function", "domain": "z", "num": np.ravel(nz).tolist(), "den": np.ravel(dz).tolist(),
+            "sample_rate_hz": rate_hz}
+
+
+def test_a_z_domain_law_needs_the_loops_sample_rate(tmp_path, params):
+    """A PID discretised at 10 kHz and given as domain z would run at 100 kHz with every time
+    constant ten times shorter: without sample_rate_hz, or with another rate than the loop's, the
+    file is refused with one line naming the entry and both rates; at the loop's rate it is used."""
+    c = params.controller
+    path = tmp_path / "law.yaml"
+    for tree, why in (({k: v for k, v in _z_pid(c, 1e4).items() if k != "sample_rate_hz"},
+                       "required for domain z: the rate the law was discretised at (the loop runs at 100000 Hz)"),
+                      (_z_pid(c, 1e4), "the law is discrete at 10000 Hz but the loop samples at 100000 Hz"),
+                      ({**_z_pid(c, 1e5), "sample_rate_hz": -5}, "must be > 0 Hz"),
+                      ({**_tf([1.0], [1.0, 1.0]), "sample_rate_hz": 1e5}, "applies to domain z only")):
+        path.write_text(yaml.safe_dump(tree))
+        with pytest.raises(ControllerFileError) as exc:
+            load_controller_file(path, TS)
+        msg = str(exc.value)
+        assert "\n" not in msg and msg.startswith(f"controller file {path}: entry 'sample_rate_hz'"), msg
+        assert why in msg, msg
+    path.write_text(yaml.safe_dump(_z_pid(c, 1e5)))
+    design = load_controller_file(path, TS)
+    # at its own rate the z law is the built-in PID's Tustin map: the same response as the s file
+    w = 2 * math.pi * 180.0
+    s_law = design_from_mapping(_tf(*_pid_num_den(c)), TS).laws[0]
+    assert design.laws[0].frequency_response(w, TS) == pytest.approx(s_law.frequency_response(w, TS), rel=1e-9)
+
+
+def test_every_placement_refuses_a_law_made_for_another_rate(params):
+    """The embedded controller (amb-qualify, sim_node's embedded placement) and controller_node's
+    core both refuse a design discretised at 100 kHz when their loop runs at 50 kHz, one line."""
+    c = params.controller
+    for tree in (_z_pid(c, 1e5), _tf(*_pid_num_den(c))):
+        design = design_from_mapping(tree, TS)
+        for placement in (EmbeddedController, ControllerCore):
+            with pytest.raises(ControllerFileError) as exc:
+                placement(params, sample_rate=5e4, design=design)
+            msg = str(exc.value)
+            assert "\n" not in msg and "100000 Hz" in msg and "50000 Hz" in msg, (placement, msg)
+        assert EmbeddedController(params, design=design).law.design is design      # the loop's own rate: used
