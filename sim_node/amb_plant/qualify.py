@@ -14,11 +14,19 @@ sees) and V the probe signal before it (V' = V + E):
 estimated per excited line from the DFT of the period-averaged steady response (the multisine is
 periodic, so each line is measured at its own bin without leakage; with one deterministic
 excitation this is the H1 estimate). Lines: the multiples of the resolution (default 10 Hz) from
-``f_min_hz`` (10 Hz) to ``f_max_hz`` (5 kHz); the running speed and its harmonics are left out --
-the resolution is chosen to divide the running speed, so each harmonic sits on a bin of its own
-that is neither excited nor used, and the unbalance response (periodic with the same period)
-cannot leak into the measured lines. Peak |G_s| over the lines and the zone: A < 3 (9.5 dB),
-B < 4 (12 dB), C < 5 (14 dB), D above.
+``f_min_hz`` (10 Hz) to ``f_max_hz`` (5 kHz), the running speed and its harmonics included: the
+resolution is rounded to divide the running speed, and the unbalance response (periodic with the
+same period, on the harmonics' bins) is measured once without excitation from the same levitated
+state and subtracted sample by sample (:class:`Reference`: the simulation is deterministic and the
+levitated loop linear), so V' and V are the excitation's response alone.
+
+**Peak.** The peak usually sits between two lines. A second, zoomed multisine refines it: its
+centre f* is the vertex of the parabola through the largest line and its two neighbours, its
+period a whole number of cycles of f* (about 1/resolution), its ZOOM_LINES lines f* and every
+~resolution beside it. The reported peak is the largest |G_s| over the grid and the zoom, with its
+frequency, the distance to the nearest other measured line (``peak_resolution_hz``), and a flag
+when it lies within one line of a running-speed harmonic (``peak_next_to_harmonic``: the order).
+Zones: A < 3 (9.5 dB), B < 4 (12 dB), C < 5 (14 dB), D above.
 
 **Amplitude rule.** The excitation's peak E is chosen so that the rotor stays in zone A of ISO
 14839-2 (orbit radius at the probe planes <= 0.3 c_min): predicted excursion = levitated orbit +
@@ -47,7 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .excitation import AXES, ExcitationError, check_amplitude, parse_request
+from .excitation import AXES, ExcitationError, check_amplitude, parse_request, schroeder_multisine
 from .model import layout as L
 from .model.plant import PlantError
 from .scenario import EmbeddedController, prepare_levitated
@@ -65,6 +73,9 @@ SETTLE_FRACTION = 0.1
 NONLINEAR_VARIANT = {"amb.force_model": "nonlinear", "amb.saturation_flux_density_T": 1.2,
                      "amb.amplifier_voltage_limit_V": 48.0, "amb.coil_resistance_ohm": 1.0}
 
+
+#: lines of the zoomed multisine around the peak between the grid's lines (the centre and two each side)
+ZOOM_LINES = 5
 
 #: the levitated orbit counts as growing when its last revolution's peak radius exceeds the first's by this
 GROWTH_LIMIT = 1.02
@@ -119,6 +130,7 @@ class QualifyOptions:
     restore_after_s: float = 0.01
     restore_s: float = 0.08
     compare_magnet: bool = True               # lift-off and restore with NONLINEAR_VARIANT too
+    zoom: bool = True                         # refine the peak with a zoomed multisine (module docstring)
 
     def validated(self, sample_time: float) -> "QualifyOptions":
         for axis in self.channels:
@@ -139,7 +151,12 @@ class QualifyOptions:
 
 @dataclass
 class ChannelResult:
-    """G_s of one axis on the excited lines, its peak and zone; ``stable`` False: measurement stopped."""
+    """G_s of one axis on the excited lines, its peak and zone; ``stable`` False: measurement stopped.
+
+    ``f_hz``/``g_s``/``g_o``: the multisine's grid (every ``resolution_hz``); ``zoom_*``: the
+    zoomed multisine's lines around the peak between the grid's lines (centre ``zoom_center_hz``).
+    The peak is the largest |G_s| of both.
+    """
 
     channel: str
     f_hz: np.ndarray
@@ -149,29 +166,69 @@ class ChannelResult:
     stable: bool = True
     reason: str = ""
     max_radius_m: float = 0.0
-    repeatability: float = 0.0   # largest relative change of a line between the measured periods
+    repeatability: float = 0.0   # largest relative change of a line from the previous period to the last
     note: str = ""
     wall_s: float = 0.0          # wall time of this axis' measurement
+    resolution_hz: float = 0.0   # the grid's line spacing actually used (rounded to divide the speed)
+    zoom_center_hz: float | None = None
+    zoom_f_hz: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    zoom_g_s: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    zoom_g_o: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    speed_hz: float = 0.0        # the running speed (the harmonics the peak is checked against)
+    samples: int = 0             # control samples of this axis' runs (grid and zoom)
 
     @property
     def g_c(self):
         return 1.0 - self.g_s
 
+    def _all_lines(self):
+        return np.concatenate([self.f_hz, self.zoom_f_hz]), np.concatenate([self.g_s, self.zoom_g_s])
+
     @property
     def peak(self) -> float:
         if not self.stable or self.g_s.size == 0:
             return math.inf
-        return float(np.max(np.abs(self.g_s)))
+        return float(np.max(np.abs(self._all_lines()[1])))
 
     @property
     def peak_hz(self) -> float | None:
         if not self.stable or self.g_s.size == 0:
             return None
-        return float(self.f_hz[int(np.argmax(np.abs(self.g_s)))])
+        f, g = self._all_lines()
+        return float(f[int(np.argmax(np.abs(g)))])
+
+    @property
+    def peak_resolution_hz(self) -> float | None:
+        """Distance (Hz) from the peak's line to the nearest other measured line."""
+        if not self.stable or self.g_s.size < 2:
+            return None
+        f = np.sort(self._all_lines()[0])
+        gaps = np.abs(f - self.peak_hz)
+        return float(np.min(gaps[gaps > 0])) if np.any(gaps > 0) else None
+
+    @property
+    def harmonic(self) -> int | None:
+        """Order of the running speed's harmonic next to the peak (within one grid line), or None."""
+        if not self.stable or self.g_s.size == 0:
+            return None
+        return harmonic_near(self.peak_hz, self.speed_hz, self.resolution_hz)
 
     @property
     def zone(self) -> str:
         return sensitivity_zone(self.peak) if self.stable else "D"
+
+    def describe_peak(self) -> str:
+        """One line: the peak, its frequency, the resolution there, and the harmonic flag."""
+        text = (f"peak |G_s| = {self.peak:.3f} ({20 * math.log10(self.peak):.2f} dB) at {self.peak_hz:.4g} Hz, "
+                f"zone {self.zone} (lines every {self.resolution_hz:.4g} Hz")
+        if self.zoom_f_hz.size:
+            text += f", zoomed around {self.zoom_center_hz:.4g} Hz: nearest line {self.peak_resolution_hz:.3g} Hz away"
+        text += ")"
+        h = self.harmonic
+        if h is not None:
+            text += (f"; NEXT TO THE RUNNING SPEED's {h}x harmonic ({h * self.speed_hz:.4g} Hz): measured with the "
+                     f"unbalance response subtracted")
+        return text
 
     def as_json(self) -> dict:
         stable = self.stable and self.g_s.size > 0
@@ -180,7 +237,11 @@ class ChannelResult:
                 "peak_hz": self.peak_hz if stable else None, "zone": self.zone, "stable": stable,
                 "reason": self.reason, "excitation_peak_V": self.amplitude_V,
                 "max_orbit_radius_m": self.max_radius_m, "repeatability": self.repeatability,
-                "lines": int(self.f_hz.size), "wall_s": self.wall_s}
+                "lines": int(self.f_hz.size), "resolution_hz": self.resolution_hz,
+                "zoom_center_hz": self.zoom_center_hz, "zoom_lines_hz": self.zoom_f_hz.tolist(),
+                "peak_resolution_hz": self.peak_resolution_hz if stable else None,
+                "peak_next_to_harmonic": self.harmonic if stable else None, "note": self.note,
+                "wall_s": self.wall_s}
 
 
 @dataclass
@@ -295,8 +356,20 @@ def run_loop(plant, ctrl: EmbeddedController, n: int, probe=None, guard_m=None, 
 
 def estimate_lines(excitation, injected, seen, settle_periods, periods):
     """(f, G_s, G_o, repeatability) on the multisine's lines from the period-averaged DFT."""
-    n = excitation.period
-    bins = excitation.line_bins
+    f, gs, go, rep, _ = line_response(excitation.period, excitation.line_bins, excitation.lines_hz, injected, seen,
+                                      settle_periods, periods)
+    return f, gs, go, rep
+
+
+def line_response(n, bins, lines_hz, injected, seen, settle_periods, periods):
+    """(f, G_s, G_o, repeatability, per-period G_s) on ``bins`` of a period of n samples.
+
+    ``seen`` is V' (what the law saw) less any response not caused by the excitation (the
+    unbalance reference, see :class:`Reference`), so G_s = V'/E on every bin, the running speed's
+    harmonics included. The estimate averages the DFT over ``periods`` periods after
+    ``settle_periods``; the repeatability is the largest relative change of a line from the
+    previous period to the last one (0 with one period).
+    """
     start = settle_periods * n
     e = injected[start:start + periods * n].reshape(periods, n)
     y = seen[start:start + periods * n].reshape(periods, n)
@@ -306,8 +379,8 @@ def estimate_lines(excitation, injected, seen, settle_periods, periods):
     gs_p = Y / E
     gs = Y.mean(axis=0) / E.mean(axis=0)
     go = -V.mean(axis=0) / Y.mean(axis=0)
-    rep = float(np.max(np.abs(gs_p - gs) / np.abs(gs))) if periods > 1 else 0.0
-    return excitation.lines_hz.copy(), gs, go, rep
+    rep = float(np.max(np.abs(gs_p[-1] - gs_p[-2]) / np.abs(gs_p[-1]))) if periods > 1 else 0.0
+    return np.asarray(lines_hz, dtype=float).copy(), gs, go, rep, gs_p
 
 
 def _snapshot(plant, ctrl):
@@ -316,30 +389,129 @@ def _snapshot(plant, ctrl):
     return copy.deepcopy(plant, memo), copy.deepcopy(ctrl, memo)
 
 
+class Reference:
+    """The loop without excitation from the same levitated state: V' of the unbalance response.
+
+    The simulation is deterministic and the levitated loop linear (eq. 2, no contact, no
+    saturation), so the response to the excitation alone is the excited run's V' less this one's,
+    sample for sample: the running speed's harmonics (where the unbalance response sits) are
+    measured like any other line. Run once for all axes, extended on demand (:meth:`seen`).
+    """
+
+    def __init__(self, plant, ctrl, guard_m, progress=None):
+        self.plant, self.ctrl = _snapshot(plant, ctrl)
+        self.guard_m = guard_m
+        self.progress = progress
+        self._seen = np.zeros((0, 4))
+
+    def seen(self, n: int) -> np.ndarray:
+        """V' (n x 4) of the first n samples (raises :class:`_Stopped` if the loop leaves the guard)."""
+        if n > len(self._seen):
+            more, _ = run_loop(self.plant, self.ctrl, n - len(self._seen), None, self.guard_m, self.progress)
+            self._seen = np.concatenate([self._seen, more])
+        return self._seen[:n]
+
+    @property
+    def samples(self) -> int:
+        """Control samples run so far."""
+        return len(self._seen)
+
+
+def peak_between_lines(f_hz, g_s) -> float:
+    """Frequency (Hz) of the largest |G_s| between lines: the vertex of the parabola through the
+    largest line and its two neighbours (the largest line itself at an end of the grid)."""
+    mag = np.abs(g_s)
+    k = int(np.argmax(mag))
+    if k == 0 or k == len(mag) - 1:
+        return float(f_hz[k])
+    f0, f1, f2 = f_hz[k - 1:k + 2]
+    a0, a1, a2 = mag[k - 1:k + 2]
+    # Lagrange parabola through the three points; its vertex
+    d = (f0 - f1) * (f0 - f2) * (f1 - f2)
+    a = (f2 * (a1 - a0) + f1 * (a0 - a2) + f0 * (a2 - a1)) / d
+    b = (f2 * f2 * (a0 - a1) + f1 * f1 * (a2 - a0) + f0 * f0 * (a1 - a2)) / d
+    if a >= 0:
+        return float(f_hz[k])
+    return float(min(max(-b / (2 * a), f0), f2))
+
+
+def harmonic_near(f_hz: float, speed_hz: float, within_hz: float):
+    """Order h >= 1 of the running speed's harmonic within ``within_hz`` of ``f_hz`` (None: none)."""
+    if speed_hz <= 0 or f_hz is None:
+        return None
+    h = max(1, int(round(f_hz / speed_hz)))
+    return h if abs(f_hz - h * speed_hz) <= within_hz else None
+
+
+def _excite(plant, ctrl, reference, axis_index, sequence, n_total, guard, progress):
+    """Run n_total samples with the periodic ``sequence`` at the probe of one axis; returns
+    (injected, V' less the reference, V before the injection point, less the reference)."""
+    inj = np.zeros((n_total, 4))
+    reps = -(-n_total // len(sequence))
+    inj[:, axis_index] = np.tile(sequence, reps)[:n_total]
+    seen, before = run_loop(plant, ctrl, n_total, inj, guard, progress)
+    ref = reference.seen(n_total)
+    return inj[:, axis_index], seen[:, axis_index] - ref[:, axis_index], before
+
+
 def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amplitude: float, avoid_hz: float,
-                    progress=None) -> ChannelResult:
-    """G_s of one axis (the others closed) with a multisine at its probe injection point."""
+                    progress=None, reference: Reference | None = None) -> ChannelResult:
+    """G_s of one axis (the others closed) with a multisine at its probe injection point, then a
+    zoomed multisine around the largest line (module docstring, "Peak")."""
     ts = ctrl.sample_time
     resolution = options.resolution_hz
     if avoid_hz > 0:
         resolution = avoid_hz / max(1, round(avoid_hz / resolution))
     ex = parse_request({"signal": "multisine", "point": "probe", "channel": axis, "amplitude": amplitude,
                         "f_min_hz": options.f_min_hz, "f_max_hz": options.f_max_hz, "resolution_hz": resolution,
-                        "avoid_hz": avoid_hz, "periods": options.settle_periods + options.periods}, ts)
-    n = ex.length
-    inj = np.zeros((n, 4))
-    inj[:, ex.axis] = ex.samples(n)
+                        "periods": options.settle_periods + options.periods}, ts)
     guard = GUARD_FRACTION * params.radial_clearance
+    if reference is None:
+        reference = Reference(plant, ctrl, guard, progress)
+    zoom_plant, zoom_ctrl = _snapshot(plant, ctrl)
+    n = ex.length
     try:
-        seen, before = run_loop(plant, ctrl, n, inj, guard, progress)
+        e, y, before = _excite(plant, ctrl, reference, ex.axis, ex.sequence, n, guard, progress)
     except _Stopped as stop:
         return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude, stable=False,
                              reason=f"unstable during the {axis} measurement: {stop.reason}", max_radius_m=guard)
-    f, gs, go, rep = estimate_lines(ex, inj[:, ex.axis], seen[:, ex.axis], options.settle_periods, options.periods)
+    f, gs, go, rep, _ = line_response(ex.period, ex.line_bins, ex.lines_hz, e, y, options.settle_periods,
+                                      options.periods)
     g = params.probe.sensitivity
     d = before / g - 0.5 * params.amb.air_gap
     radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
-    return ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep)
+    res = ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep,
+                        resolution_hz=1.0 / (ex.period * ts), samples=n)
+    if options.zoom and f.size >= 3:
+        try:
+            zoom_lines(res, zoom_plant, zoom_ctrl, reference, ex.axis, options, amplitude, guard, progress)
+        except _Stopped as stop:
+            res.stable = False
+            res.reason = f"unstable during the {axis} zoom around {res.zoom_center_hz:g} Hz: {stop.reason}"
+    return res
+
+
+def zoom_lines(res: ChannelResult, plant, ctrl, reference, axis_index, options, amplitude, guard, progress=None):
+    """Measure ZOOM_LINES lines around the peak between the grid's lines (``res`` updated in place).
+
+    The centre f* is the vertex of the parabola through the largest line and its neighbours; the
+    zoomed multisine's period is a whole number m of cycles of f* (m = f*/resolution rounded,
+    whole samples), so f* is a line of its own and the others sit every ~resolution beside it.
+    """
+    ts = ctrl.sample_time
+    centre = peak_between_lines(res.f_hz, res.g_s)
+    res.zoom_center_hz = centre
+    m = max(ZOOM_LINES // 2 + 1, int(round(centre / res.resolution_hz)))
+    n = int(round(m / (centre * ts)))
+    half = ZOOM_LINES // 2
+    bins = np.arange(m - half, m + half + 1)
+    bins = bins[(bins >= 1) & (bins < n // 2)]
+    seq = schroeder_multisine(n, bins, amplitude)
+    total = (max(1, options.settle_periods) + 1) * n
+    e, y, _ = _excite(plant, ctrl, reference, axis_index, seq, total, guard, progress)
+    f, gs, go, _, _ = line_response(n, bins, bins / (n * ts), e, y, max(1, options.settle_periods), 1)
+    res.zoom_f_hz, res.zoom_g_s, res.zoom_g_o = f, gs, go
+    res.samples += total
 
 
 # ---- lift-off and restore ---------------------------------------------------------------------
@@ -550,16 +722,21 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
         say(note)
     avoid = params.rotor.spin_speed / (2 * math.pi)
     start_plant, start_ctrl = _snapshot(plant, ctrl)
+    reference = Reference(start_plant, start_ctrl, guard, bar)
     for axis in options.channels:
         p_ch, c_ch = _snapshot(start_plant, start_ctrl)
         w0 = time.perf_counter()
-        res = measure_channel(p_ch, c_ch, params, axis, options, amplitude, avoid, bar)
+        try:
+            res = measure_channel(p_ch, c_ch, params, axis, options, amplitude, avoid, bar, reference)
+        except _Stopped as stop:        # the reference itself left the guard: the loop does not hold
+            res = ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude,
+                                stable=False, reason=f"unstable without excitation: {stop.reason}")
         res.wall_s = time.perf_counter() - w0
+        res.speed_hz = avoid
         result.sensitivity[axis] = res
-        samples += int(round((options.settle_periods + options.periods) / options.resolution_hz / ts))
+        samples += res.samples
         if res.stable:
-            say(f"{axis}: peak |G_s| = {res.peak:.3f} ({20 * math.log10(res.peak):.2f} dB) at {res.peak_hz:g} Hz, "
-                f"zone {res.zone}")
+            say(f"{axis}: {res.describe_peak()}")
         else:
             say(f"{axis}: {res.reason}: zone D")
 
@@ -581,6 +758,7 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
             tr = restore_test(rp, rc, p, options, model, bar)
             result.transients.append(tr)
             say(_transient_line(tr))
+    samples += reference.samples
     result.wall_s = time.perf_counter() - t_wall
     result.samples = samples
     return result

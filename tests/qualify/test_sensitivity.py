@@ -42,7 +42,7 @@ def test_measured_sensitivity_of_the_paper_pid_equals_the_analytic_model(paper):
     ch = result.sensitivity["x1"]
     assert ch.stable, ch.reason
     assert ch.f_hz[0] == pytest.approx(20.0) and ch.f_hz[-1] >= 5000.0
-    assert not np.any(np.isclose(np.mod(ch.f_hz, 200.0), 0.0)), "the running speed's harmonics are left out"
+    assert np.sum(np.isclose(np.mod(ch.f_hz, 200.0), 0.0)) == 25, "the running speed's harmonics are measured too"
     expected = A.sensitivity(params, ch.f_hz)[:, 0]
     db = 20 * np.log10(np.abs(ch.g_s) / np.abs(expected))
     deg = np.degrees(np.angle(ch.g_s / expected))
@@ -96,3 +96,58 @@ def test_an_unstable_loop_is_reported_unstable_zone_d_without_hanging():
         assert j["zone"] == "D" and j["stable"] is False and j["peak"] is None
         assert "caught" in j["reason"] or "orbit radius passed" in j["reason"], j["reason"]
     assert r.samples < 0.03 * params.controller.sample_rate, "stopped early, not after the whole run"
+
+
+def _continuous_peak(params, axis=0):
+    """(max |G_s| of one axis, its frequency) of the analytic loop: a fine log grid (0.02 % steps),
+    not the measured lines."""
+    f = np.geomspace(20.0, 5000.0, 30000)
+    g = np.abs(A.sensitivity(params, f)[:, axis])
+    i = int(np.argmax(g))
+    return float(g[i]), float(f[i])
+
+
+#: the default line spacing (10 Hz), one settling and one measured period, lines up to 1 kHz
+PEAK = dict(FAST, f_min_hz=10.0, f_max_hz=1000.0, resolution_hz=10.0)
+
+
+def test_a_peak_between_lines_is_found_by_the_zoom():
+    """Kd = 0.37 ms: the analytic loop's continuous peak is 5.06 at 152.7 Hz (zone D); the 10 Hz
+    grid's largest line (150 Hz) is 0.75 % lower (measured: 4.997, zone C, before the zoom). The
+    zoomed multisine must bring the peak within 1 % and 2 Hz of the continuous one, and grade it D."""
+    params = load_parameters(overrides={"controller.Kd_s": 3.7e-4})
+    peak, f_peak = _continuous_peak(params)
+    ch = qualify(params, None, QualifyOptions(**PEAK)).sensitivity["x1"]
+    assert ch.stable, ch.reason
+    assert ch.resolution_hz == pytest.approx(10.0) and ch.zoom_f_hz.size == 5
+    assert np.max(np.abs(ch.g_s)) < 5.0 < peak, "the grid alone grades it C (else the test proves nothing)"
+    assert ch.peak == pytest.approx(peak, rel=0.01)
+    assert abs(ch.peak_hz - f_peak) <= 2.0
+    assert ch.zone == sensitivity_zone(peak) == "D"
+    assert ch.harmonic is None
+    j = ch.as_json()
+    assert j["resolution_hz"] == pytest.approx(10.0) and j["peak_resolution_hz"] > 0
+    assert j["peak_next_to_harmonic"] is None
+
+
+def test_a_peak_at_the_running_speed_is_measured_and_flagged():
+    """Running speed 153 Hz, on the peak of the Kd = 0.37 ms loop (unbalance 2 um so the orbit
+    stays small): before, the harmonics' lines were left out and the peak reported was 4.70 at
+    173 Hz (zone C). The unbalance response, measured without excitation, is subtracted, so the
+    line at 153 Hz is measured like any other (within 0.5 dB / 5 deg of the analytic loop), the
+    peak is within 1 % and 2 Hz of the continuous one, zone D, and flagged next to the 1x harmonic."""
+    params = load_parameters(overrides={"controller.Kd_s": 3.7e-4, "rotor.spin_speed_hz": 153.0,
+                                        "rotor.unbalance_eccentricity_mm": 0.002})
+    peak, f_peak = _continuous_peak(params)
+    ch = qualify(params, None, QualifyOptions(**PEAK)).sensitivity["x1"]
+    assert ch.stable, ch.reason
+    on_speed = np.flatnonzero(np.isclose(ch.f_hz, 153.0))
+    assert on_speed.size == 1, "the running speed is a measured line"
+    expected = A.sensitivity(params, ch.f_hz)[:, 0]
+    assert abs(20 * np.log10(abs(ch.g_s[on_speed[0]] / expected[on_speed[0]]))) < 0.5
+    assert abs(np.degrees(np.angle(ch.g_s[on_speed[0]] / expected[on_speed[0]]))) < 5.0
+    assert ch.peak == pytest.approx(peak, rel=0.01)
+    assert abs(ch.peak_hz - f_peak) <= 2.0
+    assert ch.zone == "D"
+    assert ch.harmonic == 1 and ch.as_json()["peak_next_to_harmonic"] == 1
+    assert "NEXT TO THE RUNNING SPEED's 1x harmonic" in ch.describe_peak()
