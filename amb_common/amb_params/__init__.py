@@ -70,6 +70,7 @@ _SPECS: tuple[_Spec, ...] = (
     _f("amb.command_current_limit_per_bias", "amb.command_current_limit_per_bias", 1.0, 0.0, 100.0, "x I0"),
     _Spec("amb.force_model", "amb.force_model", 1.0, 0, 0, "", kind="choice", choices=("linear", "nonlinear")),
     _f("amb.saturation_flux_density_T", "amb.saturation_flux_density", 1.0, 0.0, 10.0, "T", True),
+    _f("amb.saturation_knee_exponent", "amb.saturation_knee_exponent", 1.0, 6.0, 100.0, "", True),
     _f("amb.amplifier_voltage_limit_V", "amb.amplifier_voltage_limit", 1.0, 0.0, 1e4, "V", True),
     _f("amb.coil_resistance_ohm", "amb.coil_resistance", 1.0, 0.0, 1e3, "ohm", True),
     # controller

@@ -41,9 +41,16 @@ amb:
   # the paper's results do not move). nonlinear: the differential pair eq. 2 linearises,
   # F = k[(I0+i)^2/(x0-x)^2 - (I0-i)^2/(x0+x)^2] with k = mu0 A N^2/4 (amb_plant.elements.amb).
   force_model: linear
-  # ASSUMPTION (nonlinear only): gap flux density at which the iron saturates, B -> B_s tanh(B/B_s);
-  # 0 = no saturation. Silicon-steel laminations saturate at about 1.2-1.6 T; the bias flux is 0.33 T.
+  # ASSUMPTION (nonlinear only): gap flux density at which the iron saturates,
+  # B -> B / (1 + (B/B_s)^n)^(1/n); 0 = no saturation. Silicon-steel laminations saturate at about
+  # 1.2-1.6 T; the bias flux is 0.33 T.
   saturation_flux_density_T: 0.0
+  # ASSUMPTION (nonlinear only): sharpness n of the saturation knee above. Laminated silicon steel
+  # is nearly linear (constant permeability) up to the knee and flat beyond it: with n = 8 and
+  # B_s = 1.2 T the curve is 4e-6 below the straight line at the 0.33 T bias, so the operating-point
+  # gains are eq. 2's (k_x, k_i within 0.01 %), 2.6 % below it at 1 T, 21 % at 1.5 T, and
+  # B_s / 2^(1/8) = 0.92 B_s at B = B_s. (B_s tanh(B/B_s) bends from the start: gains 9 % low at the bias.)
+  saturation_knee_exponent: 8.0
   # ASSUMPTION: supply voltage of the current amplifier; the coil current then slews at
   # (V_max - R I)/L with the coil inductance from the geometry, L = mu0 N^2 A/(2 g) (8.3 mH at the
   # nominal gap). 0 = ideal current source (the paper's model: the current follows the command).

@@ -8,10 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from amb_control import static_control_current
 from amb_params.magnet import current_gain, displacement_stiffness
 from amb_plant import Plant
 from amb_plant.elements.amb import CoilAmplifier, MagneticBearing, pair_force
 from amb_plant.model import layout as L
+from amb_plant.qualify import NONLINEAR_VARIANT
 
 
 @pytest.fixture
@@ -47,10 +49,31 @@ def test_flux_saturation_caps_the_force_at_a_bs2_over_mu0(params):
     a, mu0 = params.amb.pole_area, params.amb.mu0
     # a huge current through one coil: B -> B_s, F -> A B_s^2 / mu0 (one magnet of two poles)
     assert m.nonlinear_force(0.0, 1e3) == pytest.approx(a * 0.8 ** 2 / mu0, rel=1e-6)
-    # at the bias flux (0.33 T) tanh(0.41) / 0.41 = 0.947: the stiffness is (0.947^2)... lower, never higher
+    # below the knee the curve is under the straight line, never above it: the force is lower
     assert m.nonlinear_force(50e-6, 0.0) < MagneticBearing.from_params(
         params.with_overrides({"amb.force_model": "nonlinear"})).nonlinear_force(50e-6, 0.0)
     assert m.bias_flux_density == pytest.approx(0.3267, rel=1e-3)
+
+
+def test_with_saturation_on_the_operating_point_gains_stay_eq2s(params):
+    """The comparison magnet of amb-qualify (B_s = 1.2 T, the knee exponent of paper.yaml): at the
+    0.33 T bias point the central differences of the force law give k_x and k_i within 1 % of
+    eq. 2's closed forms, and the weight's pre-load current carries the weight (the old tanh law
+    gave both 9.3 % low, 6.7 N of 7.4 N). Steps 1e-8 m, 1e-5 A: truncation ~ (h/x0)^2 = 2e-9. The
+    knee is still there: at 1.5 T one coil's force is 62 % of the unsaturated one."""
+    p = params.with_overrides(NONLINEAR_VARIANT)
+    assert p.amb.saturation_knee_exponent >= 6
+    m = MagneticBearing.from_params(p)
+    f = m.nonlinear_force
+    hx, hi = 1e-8, 1e-5
+    assert (f(hx, 0) - f(-hx, 0)) / (2 * hx) == pytest.approx(displacement_stiffness(p.amb), rel=0.01)
+    assert (f(0, hi) - f(0, -hi)) / (2 * hi) == pytest.approx(current_gain(p.amb), rel=0.01)
+    i_w = static_control_current(p)
+    for axis in range(4):
+        assert f(0.0, i_w[axis]) == pytest.approx(current_gain(p.amb) * i_w[axis], rel=0.01)
+    unsaturated = MagneticBearing.from_params(params.with_overrides({"amb.force_model": "nonlinear"}))
+    i_15 = p.amb.bias_current * (1.5 / m.bias_flux_density - 1.0)    # one coil at 1.5 T: I0 + i = I0 1.5 T / B0
+    assert f(0.0, i_15) < 0.7 * unsaturated.nonlinear_force(0.0, i_15)
 
 
 def test_coil_inductance_and_the_voltage_limited_slew(params):

@@ -12,8 +12,9 @@ electromagnets with coil currents I0 + i and I0 - i and air gaps x0 - x and x0 +
 
 whose derivatives at x = 0, i = 0 are k_x and k_i exactly (dF/dx = 4 k I0^2/x0^3, dF/di =
 4 k I0/x0^2). Each magnet's force is A B^2 / mu0 with the gap flux density B = mu0 N I / (2 g)
-(two gaps in series); with ``saturation_flux_density_T`` B_s > 0 the iron limits it smoothly,
-B -> B_s tanh(B / B_s). A coil current cannot reverse (unidirectional amplifier): I0 +- i >= 0.
+(two gaps in series); with ``saturation_flux_density_T`` B_s > 0 the iron saturates with a knee,
+B -> B / (1 + (B/B_s)^n)^(1/n), n = ``saturation_knee_exponent`` (>= 6): linear below the knee (so
+the operating-point gains stay eq. 2's), flat at B_s above it. A coil current cannot reverse (unidirectional amplifier): I0 +- i >= 0.
 The coils' inductance follows from the same geometry, L(g) = mu0 N^2 A / (2 g), and with
 ``amplifier_voltage_limit_V`` the current follows the command at most as fast as
 L di/dt = V_max - R I allows (:class:`CoilAmplifier`).
@@ -39,13 +40,13 @@ from amb_params.magnet import current_gain, displacement_stiffness
 
 @njit(cache=True, error_model="numpy")
 def pair_force(displacement, control_current, bias_current, air_gap, pair_constant, saturation_flux,
-               flux_per_ampere_turn):
+               flux_per_ampere_turn, knee_exponent=8.0):
     """Force (N) of the differential magnet pair on the rotor at ``displacement`` x (m) from centre.
 
     F = k [(I0 + i)^2 / (x0 - x)^2 - (I0 - i)^2 / (x0 + x)^2] with k = ``pair_constant``
     (mu0 A N^2 / 4), I0 = ``bias_current``, x0 = ``air_gap``; coil currents clipped at >= 0;
-    ``saturation_flux`` B_s (T) > 0 scales each magnet's force by (B_s tanh(B/B_s) / B)^2 with
-    B = ``flux_per_ampere_turn`` (mu0 N / 2, T m / A) I / g. Gaps are kept >= 1e-3 x0 (the
+    ``saturation_flux`` B_s (T) > 0 scales each magnet's force by q^2, q = (1 + (B/B_s)^n)^(-1/n)
+    (n = ``knee_exponent``), with B = ``flux_per_ampere_turn`` (mu0 N / 2, T m / A) I / g. Gaps are kept >= 1e-3 x0 (the
     catcher bearings stop the rotor long before).
     """
     g_min = 1e-3 * air_gap
@@ -66,14 +67,12 @@ def pair_force(displacement, control_current, bias_current, air_gap, pair_consta
     f_pos = pair_constant * r_pos * r_pos
     f_neg = pair_constant * r_neg * r_neg
     if saturation_flux > 0.0:
-        b = flux_per_ampere_turn * r_pos
-        if b > 0.0:
-            q = saturation_flux * math.tanh(b / saturation_flux) / b
-            f_pos *= q * q
-        b = flux_per_ampere_turn * r_neg
-        if b > 0.0:
-            q = saturation_flux * math.tanh(b / saturation_flux) / b
-            f_neg *= q * q
+        b = flux_per_ampere_turn * r_pos / saturation_flux
+        q = (1.0 + b ** knee_exponent) ** (-1.0 / knee_exponent)
+        f_pos *= q * q
+        b = flux_per_ampere_turn * r_neg / saturation_flux
+        q = (1.0 + b ** knee_exponent) ** (-1.0 / knee_exponent)
+        f_neg *= q * q
     return f_pos - f_neg
 
 
@@ -93,12 +92,14 @@ class MagneticBearing:
     saturation_flux_density: float = 0.0
     voltage_limit: float = 0.0
     coil_resistance: float = 0.0
+    saturation_knee_exponent: float = 8.0
 
     @classmethod
     def from_params(cls, params) -> "MagneticBearing":
         a = params.amb
         return cls(a.pole_area, a.turns, a.mu0, a.air_gap, a.bias_current, a.force_model,
-                   a.saturation_flux_density, a.amplifier_voltage_limit, a.coil_resistance)
+                   a.saturation_flux_density, a.amplifier_voltage_limit, a.coil_resistance,
+                   a.saturation_knee_exponent)
 
     @property
     def pair_constant(self) -> float:
@@ -117,7 +118,8 @@ class MagneticBearing:
     def nonlinear_force(self, displacement, control_current) -> float:
         """The differential pair's force (N), :func:`pair_force`, whatever ``force_model`` says."""
         return pair_force(float(displacement), float(control_current), self.bias_current, self.air_gap,
-                          self.pair_constant, self.saturation_flux_density, self.flux_per_ampere_turn)
+                          self.pair_constant, self.saturation_flux_density, self.flux_per_ampere_turn,
+                          self.saturation_knee_exponent)
 
     @property
     def k_x(self) -> float:

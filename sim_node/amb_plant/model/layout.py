@@ -62,7 +62,7 @@ _P_NAMES = (
     "amb_k_x", "amb_k_i",
     # magnet force law: 0 linear (eq. 2), 1 the differential pair (amb_plant.elements.amb)
     "amb_nonlinear", "amb_pair_constant", "amb_bias_current", "amb_air_gap", "amb_saturation_flux",
-    "amb_flux_per_ampere_turn",
+    "amb_flux_per_ampere_turn", "amb_saturation_knee_exponent",
     "contact_stiffness", "contact_damping_factor", "bore_radius", "radial_clearance",
     "mu_dynamic", "mu_static", "stick_relaxation_time",
     "inner_race_mass", "inner_race_moi", "mid_race_mass", "mid_race_moi",

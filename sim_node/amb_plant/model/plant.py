@@ -86,6 +86,7 @@ def pack_parameters(params, catcher: str) -> np.ndarray:
     put("amb_air_gap", magnet.air_gap)
     put("amb_saturation_flux", magnet.saturation_flux_density)
     put("amb_flux_per_ampere_turn", magnet.flux_per_ampere_turn)
+    put("amb_saturation_knee_exponent", magnet.saturation_knee_exponent)
     put("contact_stiffness", c.stiffness)
     put("contact_damping_factor", c.damping_factor)
     put("bore_radius", c.bore_radius)

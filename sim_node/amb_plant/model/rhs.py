@@ -137,11 +137,13 @@ def derivative(t, y, p, u, mode, dydt, aux, work):
         if nonlinear:
             fax = u[L.U_ZETA + 2 * s] * pair_force(xa, u[L.U_CURRENT + 2 * s], p[L.P_AMB_BIAS_CURRENT],
                                                    p[L.P_AMB_AIR_GAP], p[L.P_AMB_PAIR_CONSTANT],
-                                                   p[L.P_AMB_SATURATION_FLUX], p[L.P_AMB_FLUX_PER_AMPERE_TURN])
+                                                   p[L.P_AMB_SATURATION_FLUX], p[L.P_AMB_FLUX_PER_AMPERE_TURN],
+                                                   p[L.P_AMB_SATURATION_KNEE_EXPONENT])
             fay = u[L.U_ZETA + 2 * s + 1] * pair_force(ya, u[L.U_CURRENT + 2 * s + 1], p[L.P_AMB_BIAS_CURRENT],
                                                        p[L.P_AMB_AIR_GAP], p[L.P_AMB_PAIR_CONSTANT],
                                                        p[L.P_AMB_SATURATION_FLUX],
-                                                       p[L.P_AMB_FLUX_PER_AMPERE_TURN])
+                                                       p[L.P_AMB_FLUX_PER_AMPERE_TURN],
+                                                       p[L.P_AMB_SATURATION_KNEE_EXPONENT])
         else:
             fax = u[L.U_ZETA + 2 * s] * (p[L.P_AMB_K_X] * xa + p[L.P_AMB_K_I] * u[L.U_CURRENT + 2 * s])
             fay = u[L.U_ZETA + 2 * s + 1] * (p[L.P_AMB_K_X] * ya + p[L.P_AMB_K_I] * u[L.U_CURRENT + 2 * s + 1])
