@@ -57,6 +57,9 @@ _TOP_KEYS = {"type", "domain", "discretisation", "prewarp_hz", "sample_rate_hz",
 #: relative tolerance of a z-domain law's sample_rate_hz against the loop's rate (rounding of 1/Ts)
 RATE_TOLERANCE = 1e-9
 _LAW_KEYS = {"transfer_function": ("num", "den"), "state_space": ("A", "B", "C", "D")}
+#: largest magnitude of an entry of the discretised law (A, B, C, D): beyond it the file's numbers
+#: are out of any physical range (A/V gains of 1e12 and more) and the loop would overflow
+MAX_LAW_ENTRY = 1e12
 #: |pole| above this counts as outside the unit circle (an integrator at z = 1 rounds to 1 +- 1e-15)
 UNSTABLE_MARGIN = 1e-9
 
@@ -319,6 +322,12 @@ def design_from_mapping(tree, sample_time: float, source: str = "<mapping>", exp
                 and math.isfinite(law.D)):
             raise ControllerFileError(f"controller file {source}: the discretised law is not finite "
                                       f"(a pole at s = 2/Ts for tustin?)")
+        largest = max([float(np.max(np.abs(m))) for m in (law.A, law.B, law.C) if m.size] + [abs(law.D)])
+        if largest > MAX_LAW_ENTRY:
+            entry = "num" if kind == "transfer_function" else "A"
+            value = tree.get(entry) if channels == "all" else "(per channel)"
+            raise _fail(source, entry, value, f"the discretised law has an entry of {largest:.3g}: accepted "
+                        f"|A|, |B|, |C|, |D| <= {MAX_LAW_ENTRY:g} (numbers out of any physical range)")
         laws.append(law)
     return LtiDesign(source, kind, domain, method if domain == "s" else None, prewarp if domain == "s" else None,
                      float(sample_time), tuple(laws), description)

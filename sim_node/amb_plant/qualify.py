@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .excitation import AXES, ExcitationError, check_amplitude, parse_request, schroeder_multisine
+from .excitation import AXES, MAX_SAMPLES, ExcitationError, check_amplitude, parse_request, schroeder_multisine
 from .model import layout as L
 from .model.plant import PlantError
 from .scenario import EmbeddedController, prepare_levitated
@@ -133,6 +133,32 @@ class QualifyOptions:
     zoom: bool = True                         # refine the peak with a zoomed multisine (module docstring)
 
     def validated(self, sample_time: float) -> "QualifyOptions":
+        """Refuse (:class:`ExcitationError`, one line naming the option, the value and the accepted
+        range) what cannot be measured, before anything runs."""
+        nyquist = 0.5 / sample_time
+        if not self.channels:
+            raise ExcitationError(f"qualify: option channels = {','.join(self.channels)!r} is not accepted: choose one "
+                                  f"or more of x1, y1, x2, y2")
+        if len(set(self.channels)) != len(self.channels):
+            raise ExcitationError(f"qualify: option channels = {','.join(self.channels)!r} is not accepted: an axis "
+                                  f"is named twice")
+        for name, low, high in (("f_min_hz", 0.0, nyquist), ("f_max_hz", 0.0, nyquist),
+                                ("resolution_hz", 0.0, nyquist)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and low < v <= high):
+                raise ExcitationError(f"qualify: option {name} = {v!r} is out of range: accepted ({low:g}, {high:g}] Hz")
+        if self.f_max_hz <= self.f_min_hz:
+            raise ExcitationError(f"qualify: option f_max_hz = {self.f_max_hz!r} is out of range: it must exceed "
+                                  f"f_min_hz = {self.f_min_hz:g} Hz")
+        if self.resolution_hz > self.f_max_hz:
+            raise ExcitationError(f"qualify: option resolution_hz = {self.resolution_hz!r} is out of range: accepted "
+                                  f"(0, f_max_hz = {self.f_max_hz:g}] Hz")
+        if 1.0 / (self.resolution_hz * sample_time) > MAX_SAMPLES:
+            raise ExcitationError(f"qualify: option resolution_hz = {self.resolution_hz!r} is out of range: a period "
+                                  f"of at most {MAX_SAMPLES} samples: accepted [{1.0 / (MAX_SAMPLES * sample_time):g}, "
+                                  f"{self.f_max_hz:g}] Hz")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2 ** 32:
+            raise ExcitationError(f"qualify: option seed = {self.seed!r} is out of range: accepted 0..{2 ** 32 - 1}")
         for axis in self.channels:
             if axis not in AXES:
                 raise ExcitationError(f"excitation: entry 'channels' = {axis!r} is not accepted: choose from "

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -42,6 +43,20 @@ def _design(path, params):
     if path is None or path == "pid":
         return None
     return load_controller_file(path, 1.0 / params.controller.sample_rate)
+
+
+def writable(option: str, path: str, is_dir: bool) -> None:
+    """Refuse (ParameterError, one line) an output path that cannot be written, before any work:
+    the directory (``--report``) or the file's directory (``--json``) is created and a probe file
+    written and removed there."""
+    where = Path(path) if is_dir else Path(path).parent
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=where, prefix=".amb-qualify-probe-"):
+            pass
+    except OSError as exc:
+        raise ParameterError(f"option {option} = {path!r} is not accepted: cannot write in {str(where)!r} "
+                             f"({exc.strerror or exc})") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,6 +96,10 @@ def main(argv=None) -> int:
                                  seed=args.seed, liftoff=not args.no_liftoff, restore=not args.no_restore,
                                  compare_magnet=not args.no_nonlinear)
         options.validated(1.0 / params.controller.sample_rate)
+        if args.json:
+            writable("--json", args.json, False)
+        if args.report:
+            writable("--report", args.report, True)
         designs = [(_design(args.controller, params), Path(args.controller).stem if args.controller else "PID")]
         if args.compare:
             designs.append((_design(args.compare, params),

@@ -7,6 +7,7 @@ import math
 import subprocess
 import sys
 
+import pytest
 import yaml
 
 SHORT = ["--channels", "x1", "--resolution-hz", "100", "--f-min-hz", "100", "--f-max-hz", "2000", "--periods", "1",
@@ -51,3 +52,37 @@ def test_bad_controller_file_and_touching_amplitude_exit_2_with_one_line(tmp_pat
     assert run.returncode == 2 and len(lines) == 1
     assert lines[0].startswith("amb-qualify: excitation: entry 'amplitude' = 1 V is not accepted") and \
         "onto the catcher bearings" in lines[0]
+
+
+def _bad_law(tmp_path):
+    path = tmp_path / "huge.yaml"
+    path.write_text(yaml.safe_dump({"type": "transfer_function", "domain": "s", "discretisation": "tustin",
+                                    "num": [1e300, 1e300], "den": [1.0, 1.0]}))
+    return ["--controller", str(path)], "entry 'num' = [1e+300, 1e+300] is not accepted"
+
+
+def _unwritable(tmp_path):
+    """A report directory under a plain file: no user (root included) can create it."""
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    return ["--report", str(blocker / "out")], f"option --report = '{blocker / 'out'}' is not accepted: cannot write"
+
+
+@pytest.mark.parametrize("case", [
+    lambda tmp: (["--resolution-hz", "0"], "option resolution_hz = 0.0 is out of range: accepted (0, 50000] Hz"),
+    lambda tmp: (["--resolution-hz", "-1"], "option resolution_hz = -1.0 is out of range: accepted (0, 50000] Hz"),
+    lambda tmp: (["--channels", ""], "option channels = '' is not accepted: choose one or more of x1, y1, x2, y2"),
+    lambda tmp: (["--seed", "-1"], "option seed = -1 is out of range: accepted 0..4294967295"),
+    _bad_law,
+    _unwritable,
+], ids=["resolution-0", "resolution-negative", "channels-empty", "seed-negative", "coefficients-1e300",
+        "report-unwritable"])
+def test_bad_input_one_line_exit_2_before_any_work(tmp_path, case):
+    """The user's command with one bad input: exit 2, one line on stderr naming the option and the
+    accepted range, nothing on stdout (no zone printed: the run never started), no report written."""
+    args, expected = case(tmp_path)
+    run = _run([*[a for a in SHORT if a != "--quiet"], *args, "--json", str(tmp_path / "q.json")], timeout=600)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert len(lines) == 1 and lines[0].startswith("amb-qualify: ") and expected in lines[0], lines
+    assert run.stdout == "" and not (tmp_path / "q.json").exists()
