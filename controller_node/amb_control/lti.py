@@ -31,11 +31,14 @@ leading denominator coefficient, an order above :data:`MAX_ORDER`, a prewarp fre
 (0, Nyquist). An unstable controller (a pole outside the unit circle after discretisation) is
 accepted and reported by :attr:`LtiDesign.stability`.
 
-Anti-windup (:class:`LtiController`): conditional state update (clamping), the generalisation of
-the built-in PID's conditional integration. While an axis' output saturates, its state update is
-skipped whenever it would drive the unsaturated output, at the same input, further beyond the
-limit (u_trial = C x+ + D e further out than u = C x + D e); otherwise the state moves. A law
-without states (a static gain) needs none.
+Anti-windup (:class:`LtiController`): conditional integration, as the built-in PID. The
+integrator of an axis is its mode at z = 1 (right eigenvector v, A v = v; left w, w A = w,
+w v = 1; its coordinate xi = w x). While the axis' output saturates, the integrator's update
+d xi = w (x+ - x) is dropped whenever it would drive the output further beyond the limit (C v d xi
+of the same sign as the excess): x+ <- x+ - v d xi; every other state (a derivative filter, a
+lead, a notch) moves on, so the paper's PID written as a file law follows the built-in PID's
+samples through a saturation. A law without an integrator has nothing that winds up and is not
+clamped; a static gain has no state.
 """
 from __future__ import annotations
 
@@ -366,15 +369,35 @@ def load_controller_file(path, sample_time: float, expected_type: str | None = N
 
 
 # ---- running -------------------------------------------------------------------------------------
+def integrator_mode(law: ChannelLaw):
+    """(v, w) of the law's integrator (A v = v, w A = w, w v = 1), or None without a pole at z = 1."""
+    if law.order == 0:
+        return None
+    vals, right = np.linalg.eig(law.A)
+    k = int(np.argmin(np.abs(vals - 1.0)))
+    if abs(vals[k] - 1.0) > 1e-9:
+        return None
+    vals_l, left = np.linalg.eig(law.A.T)
+    kl = int(np.argmin(np.abs(vals_l - 1.0)))
+    v = np.real(right[:, k])
+    w = np.real(left[:, kl])
+    scale = float(w @ v)
+    if abs(scale) < 1e-12:
+        return None
+    return v, w / scale
+
+
 def _anti_windup(law: ChannelLaw) -> str:
-    return "none (static gain)" if law.order == 0 else "clamping"
+    if law.order == 0:
+        return "none (static gain)"
+    return "conditional integration" if integrator_mode(law) is not None else "none (no integrator)"
 
 
 class LtiController:
     """Four axes of a file controller, with setpoint and amplifier saturation; one update per sample.
 
     ``update(v_s)`` -> i_c (A): e = setpoint - v_s, u = C x + D e, i_c = clip(u, +-current_limit),
-    then the state update with the conditional clamping of the module docstring. The same interface as
+    then the state update with the conditional integration of the module docstring. The same interface as
     :class:`amb_control.DiscretePid` (``update``, ``reset(preload_current)``).
     """
 
@@ -400,6 +423,7 @@ class LtiController:
             self.C[j, sl] = law.C
             start += law.order
         self.x = np.zeros(n)
+        self.integrators = [integrator_mode(law) for law in design.laws]
 
     @property
     def anti_windup(self) -> tuple:
@@ -455,10 +479,15 @@ class LtiController:
         x_next = self.A @ x + self.B @ e
         saturated = out != u
         if saturated.any():
-            trial = self.C @ x_next + self.D * e
             for j in np.flatnonzero(saturated):
-                if (u[j] > limit and trial[j] > u[j]) or (u[j] < -limit and trial[j] < u[j]):
-                    sl = self.blocks[j]
-                    x_next[sl] = x[sl]          # hold: the update would wind the axis further
+                mode = self.integrators[j]
+                if mode is None:
+                    continue
+                v, w = mode
+                sl = self.blocks[j]
+                step = float(w @ (x_next[sl] - x[sl]))          # the integrator's update d xi
+                push = float(self.C[j, sl] @ v) * step           # its effect on the output
+                if (u[j] > limit and push > 0) or (u[j] < -limit and push < 0):
+                    x_next[sl] -= v * step       # hold the integrator: it would wind the axis further
         self.x = x_next
         return out

@@ -96,7 +96,7 @@ def test_saturation_and_clamping_anti_windup(params):
     integral). The built-in PID behaves alike (tests/physics/test_pid.py)."""
     c = params.controller
     law = LtiController(design_from_mapping(_tf(*_pid_num_den(c)), TS), c.setpoint, c.current_limit)
-    assert law.anti_windup == ("clamping",) * 4
+    assert law.anti_windup == ("conditional integration",) * 4
     law.reset()
     for _ in range(20000):
         out = law.update([c.setpoint - 5.0] * 4)
@@ -191,3 +191,25 @@ def test_every_placement_refuses_a_law_made_for_another_rate(params):
             msg = str(exc.value)
             assert "\n" not in msg and "100000 Hz" in msg and "50000 Hz" in msg, (placement, msg)
         assert EmbeddedController(params, design=design).law.design is design      # the loop's own rate: used
+
+
+def test_through_a_saturation_the_file_pid_follows_the_built_in_pid(params):
+    """A saturating step: 5 V of error for 20 ms (the current at the limit), then 0.2 V and back
+    to 0 for 20 ms each. The built-in PID freezes only its integral while it winds; the file law
+    (the same G_c as a transfer function) freezes only its integrator mode, the derivative filter
+    moving on, so the two give the same current within one trapezoid step of the integral,
+    G_a Ki Ts |e| = 0.2 mA: the file law's realisation (scipy tf2ss) carries half of the present
+    sample's integral step in D, so at the sample a saturation begins or ends the two freeze a
+    half step apart (measured: 0.1 mA). Freezing the whole state, as before, also froze the
+    derivative filter and differed by up to 14 mA."""
+    c = params.controller
+    gains = PidGains.from_params(params)
+    pid = DiscretePid(gains)
+    law = LtiController(design_from_mapping(_tf(*_pid_num_den(c)), gains.sample_time), c.setpoint, c.current_limit)
+    pid.reset()
+    law.reset()
+    errors = [0.0] * 10 + [5.0] * 2000 + [0.2] * 2000 + [-3.0] * 500 + [0.0] * 2000
+    a = np.array([pid.update([c.setpoint - e] * 4) for e in errors])
+    b = np.array([law.update([c.setpoint - e] * 4) for e in errors])
+    assert np.any(np.abs(a) >= c.current_limit), "the step saturates"
+    np.testing.assert_allclose(b, a, atol=c.amplifier_gain * c.ki * gains.sample_time * 5.0, rtol=0)
