@@ -142,8 +142,14 @@ def markdown(results, labels) -> str:
     lines += ["", f"Embedded placement, {o.catcher.upper()}, running speed "
               f"{r0.orbit.get('speed_hz', float('nan')):g} Hz, catcher clearance c_min = {r0.clearance_m * 1e6:.0f} um. "
               f"Excitation: multisine at the probe injection point of each axis (the others closed), lines "
-              f"{o.f_min_hz:g}-{o.f_max_hz:g} Hz every {o.resolution_hz:g} Hz without the running speed's harmonics, "
-              f"{o.settle_periods} settling + {o.periods} measured periods.", ""]
+              f"{o.f_min_hz:g}-{o.f_max_hz:g} Hz every {o.resolution_hz:g} Hz (rounded to divide the running speed), "
+              f"the running speed's harmonics included (the unbalance response, measured without excitation, "
+              f"subtracted), {o.settle_periods} settling + {o.periods} measured periods; the peak refined by a "
+              f"zoomed multisine around the largest line.", ""]
+    for r, label in zip(results, labels):
+        for axis, ch in r.sensitivity.items():
+            if ch.stable and ch.g_s.size and ch.resolution_hz:
+                lines.append(f"- {label} {axis}: {ch.describe_peak()}")
     for r, label in zip(results, labels):
         for note in r.notes:
             lines.append(f"- {label}: {note}")
