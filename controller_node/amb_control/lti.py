@@ -7,6 +7,7 @@ control current i_c (A) -- the amplifier gain is part of the law, the amplifier'
     type: transfer_function     # or state_space
     domain: s                   # s: continuous, discretised at the sample rate; z: discrete, as is
     discretisation: tustin      # domain s only: tustin (optional prewarp_hz) | zoh
+    sample_rate_hz: 100000      # domain z only, required: the rate the law was discretised at
     num: [b_m, ..., b_0]        # highest power first (of s, or of z)
     den: [a_n, ..., a_0]
     channels: all               # or a mapping x1, y1, x2, y2 -> {num, den} (or {A, B, C, D})
@@ -18,17 +19,26 @@ Conversion and discretisation are scipy.signal's: ``tf2ss`` (controllable canoni
 s -> (w_p / tan(w_p Ts / 2)) (z - 1)/(z + 1), i.e. scipy's bilinear map with the sample time
 T' = 2 tan(w_p Ts / 2) / w_p, so the discrete response equals the continuous one exactly at w_p.
 
+A z-domain law is a difference equation: it means what it does only at the rate it was
+discretised at, so ``sample_rate_hz`` is required with ``domain: z`` and must equal the loop's
+rate (:func:`check_sample_time`, called by every placement that runs a design: the embedded
+controller, controller_node's core); a law discretised at 10 kHz run at 100 kHz would otherwise
+respond ten times too fast and still look "stable".
+
 Refused (:class:`ControllerFileError`, one line naming the entry): unknown keys, missing entries,
 non-finite numbers, wrong matrix sizes, an improper (non-causal) transfer function, a zero
 leading denominator coefficient, an order above :data:`MAX_ORDER`, a prewarp frequency outside
 (0, Nyquist). An unstable controller (a pole outside the unit circle after discretisation) is
 accepted and reported by :attr:`LtiDesign.stability`.
 
-Anti-windup (:class:`LtiController`): conditional state update (clamping), the generalisation of
-the built-in PID's conditional integration. While an axis' output saturates, its state update is
-skipped whenever it would drive the unsaturated output, at the same input, further beyond the
-limit (u_trial = C x+ + D e further out than u = C x + D e); otherwise the state moves. A law
-without states (a static gain) needs none.
+Anti-windup (:class:`LtiController`): conditional integration, as the built-in PID. The
+integrator of an axis is its mode at z = 1 (right eigenvector v, A v = v; left w, w A = w,
+w v = 1; its coordinate xi = w x). While the axis' output saturates, the integrator's update
+d xi = w (x+ - x) is dropped whenever it would drive the output further beyond the limit (C v d xi
+of the same sign as the excess): x+ <- x+ - v d xi; every other state (a derivative filter, a
+lead, a notch) moves on, so the paper's PID written as a file law follows the built-in PID's
+samples through a saturation. A law without an integrator has nothing that winds up and is not
+clamped; a static gain has no state.
 """
 from __future__ import annotations
 
@@ -46,8 +56,13 @@ DOMAINS = ("s", "z")
 DISCRETISATIONS = ("tustin", "zoh")
 #: highest controller order (states per axis) a file may give
 MAX_ORDER = 20
-_TOP_KEYS = {"type", "domain", "discretisation", "prewarp_hz", "channels", "description"}
+_TOP_KEYS = {"type", "domain", "discretisation", "prewarp_hz", "sample_rate_hz", "channels", "description"}
+#: relative tolerance of a z-domain law's sample_rate_hz against the loop's rate (rounding of 1/Ts)
+RATE_TOLERANCE = 1e-9
 _LAW_KEYS = {"transfer_function": ("num", "den"), "state_space": ("A", "B", "C", "D")}
+#: largest magnitude of an entry of the discretised law (A, B, C, D): beyond it the file's numbers
+#: are out of any physical range (A/V gains of 1e12 and more) and the loop would overflow
+MAX_LAW_ENTRY = 1e12
 #: |pole| above this counts as outside the unit circle (an integrator at z = 1 rounds to 1 +- 1e-15)
 UNSTABLE_MARGIN = 1e-9
 
@@ -257,10 +272,21 @@ def design_from_mapping(tree, sample_time: float, source: str = "<mapping>", exp
             nyquist = 0.5 / sample_time
             if not 0.0 < prewarp < nyquist:
                 raise _fail(source, "prewarp_hz", prewarp, f"accepted (0, {nyquist:g}) Hz (below Nyquist)")
+        if "sample_rate_hz" in tree:
+            raise _fail(source, "sample_rate_hz", tree["sample_rate_hz"], "applies to domain z only (a domain s "
+                        "law is discretised at the loop's rate)")
     else:
         for key, value in (("discretisation", method), ("prewarp_hz", prewarp)):
             if value is not None:
                 raise _fail(source, key, value, "applies to domain s only (a z-domain law is used as is)")
+        rate = tree.get("sample_rate_hz")
+        if rate is None:
+            raise _fail(source, "sample_rate_hz", rate, f"required for domain z: the rate the law was discretised "
+                        f"at (the loop runs at {1.0 / sample_time:g} Hz)")
+        rate = _number(source, "sample_rate_hz", rate)
+        if not rate > 0.0:
+            raise _fail(source, "sample_rate_hz", rate, "must be > 0 Hz")
+        _check_rate(source, rate, sample_time)
     description = tree.get("description", "")
     if not isinstance(description, str):
         raise _fail(source, "description", description, "expected a text")
@@ -299,9 +325,32 @@ def design_from_mapping(tree, sample_time: float, source: str = "<mapping>", exp
                 and math.isfinite(law.D)):
             raise ControllerFileError(f"controller file {source}: the discretised law is not finite "
                                       f"(a pole at s = 2/Ts for tustin?)")
+        largest = max([float(np.max(np.abs(m))) for m in (law.A, law.B, law.C) if m.size] + [abs(law.D)])
+        if largest > MAX_LAW_ENTRY:
+            entry = "num" if kind == "transfer_function" else "A"
+            value = tree.get(entry) if channels == "all" else "(per channel)"
+            raise _fail(source, entry, value, f"the discretised law has an entry of {largest:.3g}: accepted "
+                        f"|A|, |B|, |C|, |D| <= {MAX_LAW_ENTRY:g} (numbers out of any physical range)")
         laws.append(law)
     return LtiDesign(source, kind, domain, method if domain == "s" else None, prewarp if domain == "s" else None,
                      float(sample_time), tuple(laws), description)
+
+
+def _check_rate(source, rate_hz: float, sample_time: float) -> None:
+    loop = 1.0 / sample_time
+    if abs(rate_hz - loop) > RATE_TOLERANCE * loop:
+        raise _fail(source, "sample_rate_hz", rate_hz, f"the law is discrete at {rate_hz:g} Hz but the loop samples "
+                    f"at {loop:g} Hz: discretise it at {loop:g} Hz or give it as domain s")
+
+
+def check_sample_time(design: "LtiDesign", sample_time: float) -> None:
+    """Refuse (:class:`ControllerFileError`, one line) a design made for another sample time than
+    the loop's: a z-domain law's ``sample_rate_hz``, or a domain-s law discretised at another rate."""
+    if abs(design.sample_time - sample_time) > RATE_TOLERANCE * sample_time:
+        if design.domain == "z":
+            _check_rate(design.source, 1.0 / design.sample_time, sample_time)
+        raise ControllerFileError(f"controller file {design.source}: discretised at {1.0 / design.sample_time:g} Hz, "
+                                  f"the loop samples at {1.0 / sample_time:g} Hz")
 
 
 def load_controller_file(path, sample_time: float, expected_type: str | None = None) -> LtiDesign:
@@ -320,15 +369,35 @@ def load_controller_file(path, sample_time: float, expected_type: str | None = N
 
 
 # ---- running -------------------------------------------------------------------------------------
+def integrator_mode(law: ChannelLaw):
+    """(v, w) of the law's integrator (A v = v, w A = w, w v = 1), or None without a pole at z = 1."""
+    if law.order == 0:
+        return None
+    vals, right = np.linalg.eig(law.A)
+    k = int(np.argmin(np.abs(vals - 1.0)))
+    if abs(vals[k] - 1.0) > 1e-9:
+        return None
+    vals_l, left = np.linalg.eig(law.A.T)
+    kl = int(np.argmin(np.abs(vals_l - 1.0)))
+    v = np.real(right[:, k])
+    w = np.real(left[:, kl])
+    scale = float(w @ v)
+    if abs(scale) < 1e-12:
+        return None
+    return v, w / scale
+
+
 def _anti_windup(law: ChannelLaw) -> str:
-    return "none (static gain)" if law.order == 0 else "clamping"
+    if law.order == 0:
+        return "none (static gain)"
+    return "conditional integration" if integrator_mode(law) is not None else "none (no integrator)"
 
 
 class LtiController:
     """Four axes of a file controller, with setpoint and amplifier saturation; one update per sample.
 
     ``update(v_s)`` -> i_c (A): e = setpoint - v_s, u = C x + D e, i_c = clip(u, +-current_limit),
-    then the state update with the conditional clamping of the module docstring. The same interface as
+    then the state update with the conditional integration of the module docstring. The same interface as
     :class:`amb_control.DiscretePid` (``update``, ``reset(preload_current)``).
     """
 
@@ -354,6 +423,7 @@ class LtiController:
             self.C[j, sl] = law.C
             start += law.order
         self.x = np.zeros(n)
+        self.integrators = [integrator_mode(law) for law in design.laws]
 
     @property
     def anti_windup(self) -> tuple:
@@ -409,10 +479,15 @@ class LtiController:
         x_next = self.A @ x + self.B @ e
         saturated = out != u
         if saturated.any():
-            trial = self.C @ x_next + self.D * e
             for j in np.flatnonzero(saturated):
-                if (u[j] > limit and trial[j] > u[j]) or (u[j] < -limit and trial[j] < u[j]):
-                    sl = self.blocks[j]
-                    x_next[sl] = x[sl]          # hold: the update would wind the axis further
+                mode = self.integrators[j]
+                if mode is None:
+                    continue
+                v, w = mode
+                sl = self.blocks[j]
+                step = float(w @ (x_next[sl] - x[sl]))          # the integrator's update d xi
+                push = float(self.C[j, sl] @ v) * step           # its effect on the output
+                if (u[j] > limit and push > 0) or (u[j] < -limit and push < 0):
+                    x_next[sl] -= v * step       # hold the integrator: it would wind the axis further
         self.x = x_next
         return out
