@@ -3,16 +3,21 @@
 Measured in one run, interleaved (the machine's load changes from minute to minute):
 
 * ping-pong: two processes, Float64MultiArray of the loop's sizes (6 values out, 10 back),
-  reliable QoS, each side blocking on its own wait set (the transport sim_node and
-  controller_node use) -- the DDS round trip with nothing else in it. For reference the same
-  ping-pong with rclpy's executor and callbacks on the echo side is printed too.
+  reliable QoS, the ping side blocking on its own wait set (the transport sim_node and
+  controller_node use); the echo side three ways (ECHOES): its own wait set, rclpy's
+  SingleThreadedExecutor calling a subscription callback, and rclpy.experimental.EventsExecutor
+  (C++) calling it -- the DDS round trip with nothing else in it. Each round's fastest of the
+  three is the reference.
 * lockstep: sim_node + controller_node as separate processes, levitated for ``--levitate``
   seconds of sim time, scripted fail (controller_node ``auto_fail_at_s``), drop for ``--drop``
-  seconds; sim_node reports its loop's samples and wall time (before/after the cut).
+  seconds; sim_node reports its loop's samples and wall time (before/after the cut). Once per
+  node executor ($AMB_EXECUTOR, amb_ros.runner.EXECUTORS: what serves parameters, timers and
+  diagnostics; the loop topics never pass through an executor).
 * embedded: sim_node with the same controller code in-process, the same levitate-and-drop.
 
-Targets (issue 3): levitated lockstep rate >= 70 % of the ping-pong rate; embedded >= 5x the
-lockstep speed on the same levitate-and-drop. Prints the numbers and PASS/MISS; exit code 0
+Targets (issue 21): levitated lockstep rate >= 80 % of the round's fastest ping-pong (issue 3
+had 70 % of the wait-set ping-pong); embedded >= 5x the lockstep speed on the same
+levitate-and-drop. Prints the numbers and PASS/MISS; exit code 0
 either way unless a run fails (speed is measured here, never asserted in tests).
 """
 from __future__ import annotations
@@ -41,8 +46,11 @@ def _env(domain):
 
 
 # ---- ping-pong -------------------------------------------------------------------------------
-def pong(executor_mode: bool) -> int:
+def pong(echo: str) -> int:
+    """The echo side; ``echo`` one of ECHOES: its own wait set, rclpy's SingleThreadedExecutor
+    calling a subscription callback, or rclpy.experimental.EventsExecutor calling it."""
     import rclpy
+    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
     from amb_ros.lockstep import LOOP_QOS, Inbox
@@ -60,10 +68,17 @@ def pong(executor_mode: bool) -> int:
         if d[0] < 0:
             done["flag"] = True
 
-    if executor_mode:
+    if echo == "executor":
         node.create_subscription(Float64MultiArray, "ping", answer, LOOP_QOS)
         while not done["flag"]:
             rclpy.spin_once(node, timeout_sec=0.1)
+    elif echo == "events":
+        node.create_subscription(Float64MultiArray, "ping", answer, LOOP_QOS)
+        events = EventsExecutor()
+        events.add_node(node)
+        while not done["flag"]:
+            events.spin_once(timeout_sec=0.1)
+        events.shutdown()
     else:
         inbox = Inbox(node, Float64MultiArray, "ping", LOOP_QOS)
         idle = time.monotonic()
@@ -78,7 +93,11 @@ def pong(executor_mode: bool) -> int:
     return 0
 
 
-def ping(domain, n, executor_mode=False) -> float:
+#: echo sides of the ping-pong (see :func:`pong`)
+ECHOES = ("waitset", "executor", "events")
+
+
+def ping(domain, n, echo="waitset") -> float:
     """Round trips per wall second over ``n`` round trips (after a warm-up)."""
     import rclpy
     from rclpy.context import Context
@@ -87,8 +106,7 @@ def ping(domain, n, executor_mode=False) -> float:
     from amb_ros.lockstep import LOOP_QOS, Inbox
 
     pin = (lambda: os.sched_setaffinity(0, CPUS[1])) if CPUS else None
-    echo = subprocess.Popen([sys.executable, __file__, "--pong"] + (["--executor"] if executor_mode else []),
-                            env=_env(domain), preexec_fn=pin)
+    echoer = subprocess.Popen([sys.executable, __file__, "--pong", echo], env=_env(domain), preexec_fn=pin)
     if CPUS:
         saved = os.sched_getaffinity(0)
         os.sched_setaffinity(0, CPUS[0])
@@ -124,21 +142,22 @@ def ping(domain, n, executor_mode=False) -> float:
         rate = n / (time.perf_counter() - t0)
         msg.data = [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         pub.publish(msg)
-        echo.wait(timeout=30)
+        echoer.wait(timeout=30)
         return rate
     finally:
         if CPUS:
             os.sched_setaffinity(0, saved)
-        if echo.poll() is None:
-            echo.kill()
+        if echoer.poll() is None:
+            echoer.kill()
         inbox.close()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
 
 
 # ---- bench runs --------------------------------------------------------------------------------
-def bench_run(domain, placement, levitate, drop, rate=None):
-    """Run sim_node (+ controller_node) through levitate-and-drop; parse sim_node's loop summary."""
+def bench_run(domain, placement, levitate, drop, rate=None, executor=None):
+    """Run sim_node (+ controller_node) through levitate-and-drop; parse sim_node's loop summary.
+    ``executor``: the nodes' executor ($AMB_EXECUTOR, amb_ros.runner.EXECUTORS; None: the default)."""
     from sim_node.bringup import Bench
     sets = {"sim_node.duration_s": levitate + drop, "sim_node.controller_placement": placement}
     if rate:
@@ -148,7 +167,10 @@ def bench_run(domain, placement, levitate, drop, rate=None):
     key = "controller_node" if placement == "external" else "sim_node"
     sets[f"{key}.auto_fail_at_s"] = levitate
     affinity = {"sim_node": CPUS[0], "controller_node": CPUS[1]} if CPUS else None
-    b = Bench(sets=sets, nodes=nodes, env=_env(domain), out=False, affinity=affinity)
+    env = _env(domain)
+    if executor:
+        env["AMB_EXECUTOR"] = executor
+    b = Bench(sets=sets, nodes=nodes, env=env, out=False, affinity=affinity)
     b.start()
     try:
         deadline = time.monotonic() + 1800
@@ -181,8 +203,7 @@ def bench_run(domain, placement, levitate, drop, rate=None):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--executor", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--pong", choices=ECHOES, help=argparse.SUPPRESS)
     ap.add_argument("--rounds", type=int, default=4, help="interleaved repetitions (medians are reported)")
     ap.add_argument("--pings", type=int, default=5000)
     ap.add_argument("--levitate", type=float, default=0.08, help="sim s levitated before the scripted fail")
@@ -192,7 +213,7 @@ def main(argv=None) -> int:
     ap.add_argument("--spin-us", type=float, default=300.0, help="busy-poll before blocking (pinned runs only)")
     args = ap.parse_args(argv)
     if args.pong:
-        return pong(args.executor)
+        return pong(args.pong)
     global CPUS
     cpus = sorted(os.sched_getaffinity(0))
     if not args.no_pin and len(cpus) >= 2:
@@ -209,30 +230,40 @@ def main(argv=None) -> int:
           f"{args.levitate:g} s + drop {args.drop:g} s (sim), ROS_DOMAIN_ID {args.domain}, "
           f"{'CPUs ' + str(CPUS[0]) + ' / ' + str(CPUS[1]) if CPUS else 'no pinning'}, "
           f"spin {os.environ['AMB_LOCKSTEP_SPIN_US']} us (ping-pong and lockstep alike)", flush=True)
-    pp, ppx, ls, emb = [], [], [], []
+    from amb_ros.runner import EXECUTORS
+    pp = {e: [] for e in ECHOES}            # round trips/s per echo side, one entry per round
+    ls = {x: [] for x in EXECUTORS}         # lockstep runs per node executor
+    emb = []
     for r in range(args.rounds):
-        pp.append(ping(args.domain, args.pings))
-        ls.append(bench_run(args.domain, "external", args.levitate, args.drop))
+        for e in ECHOES:
+            pp[e].append(ping(args.domain, args.pings if e == "waitset" else args.pings // 2, echo=e))
+        for x in EXECUTORS:
+            ls[x].append(bench_run(args.domain, "external", args.levitate, args.drop, executor=x))
         emb.append(bench_run(args.domain, "embedded", args.levitate, args.drop))
-        ppx.append(ping(args.domain, args.pings // 2, executor_mode=True))
-        print(f"  round {r + 1}: ping-pong {pp[-1]:.0f}/s (executor echo {ppx[-1]:.0f}/s); lockstep "
-              f"{ls[-1]['steady_rate']:.0f}/s levitated (steady), {ls[-1]['drop_rate']:.0f}/s in the drop, "
-              f"{ls[-1]['wall']:.2f} s wall; embedded {emb[-1]['wall']:.2f} s wall", flush=True)
+        print(f"  round {r + 1}: ping-pong " + ", ".join(f"{e} echo {pp[e][-1]:.0f}/s" for e in ECHOES)
+              + "; lockstep levitated (steady) " + ", ".join(f"{x} {ls[x][-1]['steady_rate']:.0f}/s" for x in EXECUTORS)
+              + f"; embedded {emb[-1]['wall']:.2f} s wall", flush=True)
     med = statistics.median
-    p, px = med(pp), med(ppx)
-    lev = med(x["steady_rate"] for x in ls)
-    drop = med(x["drop_rate"] for x in ls)
-    whole = med(x["rate"] for x in ls)
-    speedup = med(a["wall"] / b["wall"] for a, b in zip(ls, emb))
-    ratio = med(x["steady_rate"] / q for x, q in zip(ls, pp))     # paired: same round
+    fastest = [max(pp[e][r] for e in ECHOES) for r in range(args.rounds)]    # per round
+    best_echo = max(ECHOES, key=lambda e: med(pp[e]))
+    best_exec = max(EXECUTORS, key=lambda x: med(y["steady_rate"] for y in ls[x]))
     print()
-    print(f"{'bare rclpy ping-pong (wait-set echo)':44s} {p:10.0f} round trips/s")
-    print(f"{'bare rclpy ping-pong (executor echo)':44s} {px:10.0f} round trips/s")
-    print(f"{'lockstep, levitated steady (closed loop)':44s} {lev:10.0f} samples/s  = {100 * ratio:.0f} % of ping-pong "
-          f"(median of the rounds' ratios) "
-          f"[target >= 70 %: {'PASS' if ratio >= 0.7 else 'MISS'}]")
-    print(f"{'lockstep, during the drop':44s} {drop:10.0f} samples/s  = {100 * drop / p:.0f} % of ping-pong")
-    print(f"{'lockstep, whole levitate-and-drop':44s} {whole:10.0f} samples/s")
+    for e in ECHOES:
+        print(f"{'bare rclpy ping-pong (' + e + ' echo)':44s} {med(pp[e]):10.0f} round trips/s")
+    print(f"{'fastest ping-pong of each round':44s} {med(fastest):10.0f} round trips/s (median; fastest echo: "
+          f"{best_echo})")
+    for x in EXECUTORS:
+        lev = med(y["steady_rate"] for y in ls[x])
+        ratio = med(y["steady_rate"] / q for y, q in zip(ls[x], fastest))     # paired: same round
+        print(f"{'lockstep, levitated steady, ' + x + ' executor':44s} {lev:10.0f} samples/s  = {100 * ratio:.0f} % of "
+              f"the round's fastest ping-pong (median of the rounds' ratios) "
+              f"[target >= 80 %: {'PASS' if ratio >= 0.8 else 'MISS'}]")
+    drop = med(y["drop_rate"] for y in ls[best_exec])
+    whole = med(y["rate"] for y in ls[best_exec])
+    speedup = med(a["wall"] / b["wall"] for a, b in zip(ls[best_exec], emb))
+    print(f"{'lockstep (' + best_exec + '), during the drop':44s} {drop:10.0f} samples/s  = "
+          f"{100 * drop / med(fastest):.0f} % of the fastest ping-pong")
+    print(f"{'lockstep (' + best_exec + '), whole levitate-and-drop':44s} {whole:10.0f} samples/s")
     print(f"{'embedded placement, same levitate-and-drop':44s} {speedup:10.1f} x faster than lockstep "
           f"[target >= 5x: {'PASS' if speedup >= 5 else 'MISS'}]")
     return 0

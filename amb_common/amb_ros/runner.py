@@ -6,19 +6,87 @@ failure (the plant's integrator, ...).
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from .lockstep import NAMESPACE as LS_NAMESPACE
+from .lockstep import NotExecuted
 from .rosparams import StartupError
 
 EXIT_OK, EXIT_STARTUP, EXIT_TIMEOUT, EXIT_PLANT = 0, 2, 3, 4
+
+#: Environment variable choosing the executor that serves a node's parameter services, timers
+#: (/diagnostics) and other executed callbacks; the loop topics and fail/restore never pass
+#: through it (amb_ros.lockstep.Inbox, controller_node.trigger_server). Values: EXECUTORS.
+EXECUTOR_ENV = "AMB_EXECUTOR"
+EXECUTORS = ("multi_threaded", "events")
+DEFAULT_EXECUTOR = "multi_threaded"
+
+
+class _ExecutedView:
+    """What rclpy's EventsExecutor sees of a node: its entities except those of a
+    :class:`~amb_ros.lockstep.NotExecuted` group. The EventsExecutor (C++) ignores callback
+    groups and would take the loop's messages and the fail/restore requests that their own
+    threads wait for; rclpy's Python executors honour ``can_execute`` and need no view."""
+
+    def __init__(self, node):
+        self._node = node
+        self.executor = None
+
+    @staticmethod
+    def _executed(entities):
+        return [e for e in entities if not isinstance(e.callback_group, NotExecuted)]
+
+    @property
+    def subscriptions(self):
+        return self._executed(self._node.subscriptions)
+
+    @property
+    def timers(self):
+        return self._executed(self._node.timers)
+
+    @property
+    def clients(self):
+        return self._executed(self._node.clients)
+
+    @property
+    def services(self):
+        return self._executed(self._node.services)
+
+    @property
+    def waitables(self):
+        return self._executed(self._node.waitables)
+
+    @property
+    def guards(self):
+        return list(self._node.guards)
+
+
+def executor_choice(environ=None) -> str:
+    """The executor named by $AMB_EXECUTOR (default multi_threaded); a StartupError for another value."""
+    value = (os.environ if environ is None else environ).get(EXECUTOR_ENV, DEFAULT_EXECUTOR)
+    if value not in EXECUTORS:
+        raise StartupError(f"{EXECUTOR_ENV} = {value!r}: accepted values are {', '.join(EXECUTORS)}")
+    return value
+
+
+def make_executor(node, kind: str):
+    """The node's executor, ``kind`` one of EXECUTORS, with the node added."""
+    if kind == "events":
+        executor = EventsExecutor(context=node.context)
+        executor.add_node(_ExecutedView(node))
+    else:
+        executor = MultiThreadedExecutor(num_threads=2, context=node.context)
+        executor.add_node(node)
+    return executor
 
 
 def run_node(node_name: str, factory, argv=None) -> int:
@@ -49,6 +117,11 @@ def run_node(node_name: str, factory, argv=None) -> int:
     executor = None
     spinner = None
     try:
+        try:
+            kind = executor_choice()
+        except StartupError as exc:
+            print(f"{node_name}: {exc}", file=sys.stderr, flush=True)
+            return EXIT_STARTUP
         node = Node(node_name, namespace=LS_NAMESPACE)
         try:
             app = factory(node)
@@ -58,8 +131,7 @@ def run_node(node_name: str, factory, argv=None) -> int:
         if stop["requested"]:
             return EXIT_OK
         app.stop_requested = app.stop_requested or stop["requested"]
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
+        executor = make_executor(node, kind)
         spinner = threading.Thread(target=executor.spin, name="executor", daemon=True)
         spinner.start()
         code = app.run()
