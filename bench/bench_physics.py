@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -70,6 +71,34 @@ def ours(plant, duration):
     wall = time.perf_counter() - w
     d = plant.stats - stats0
     return wall, int(d[0]), int(d[1]), len(plant.events)
+
+
+def rhs_alone(plant, duration, chunk=1e-3, repeats=5):
+    """Microseconds per evaluation of the right-hand side alone (no stepper, no events): the
+    states of this drop every ``chunk`` s, with their contact modes, evaluated in one compiled
+    loop (stepper.evaluate_batch), 40 passes, the fastest of ``repeats``."""
+    from amb_plant.integrate import stepper as S
+    from amb_plant.model import layout as L
+    twin = clone(plant)
+    ts, ys, modes = [], [], []
+    t_end = twin.t + duration
+    while twin.t < t_end - 1e-12:
+        twin.advance(min(twin.t + chunk, t_end))
+        ts.append(twin.t)
+        ys.append(twin.y.copy())
+        modes.append(twin.mode.copy())
+    passes = 40
+    ts = np.tile(np.array(ts), passes)
+    ys = np.tile(np.array(ys), (passes, 1))
+    modes = np.tile(np.array(modes, dtype=twin.mode.dtype), (passes, 1))
+    aux = np.empty((len(ts), L.N_AUX))
+    S.evaluate_batch(ts[:2], ys[:2], twin.p, twin.u, modes[:2], aux[:2])     # compiled / loaded
+    best = math.inf
+    for _ in range(repeats):
+        w = time.perf_counter()
+        S.evaluate_batch(ts, ys, twin.p, twin.u, modes, aux)
+        best = min(best, time.perf_counter() - w)
+    return best / len(ts) * 1e6
 
 
 def scipy_drive(plant, duration, method):
@@ -181,17 +210,28 @@ def main(argv=None):
     duration = 0.1 if args.quick else 0.5
     # The drop is chaotic: each seed (cage angles, drop phase) takes its own path and step count,
     # so the figure is measured on several and the median is the one compared with the target.
-    rates, cuts = [], {}
+    # Per evaluation and per step beside the rate, so that a regression shows where it lives: the
+    # right-hand side alone (rhs_alone) against the whole drop's cost per evaluation; the rest of a
+    # step (stages, error norm, event checks, the Python event handling) is the difference.
+    rates, per_eval, per_step, alone, cuts = [], [], [], [], {}
     for seed in DROP_SEEDS:
         cuts[seed] = state_at_cut(seed=seed)
         seeded = cuts[seed][1]
         wall, evals, steps, events = best_of(2, lambda: ours(clone(seeded), duration))
+        rhs_us = rhs_alone(seeded, duration)
         rates.append(duration / wall)
+        per_eval.append(wall / evals * 1e6)
+        per_step.append(wall / steps * 1e6)
+        alone.append(rhs_us)
         print(f"full model DDCB, seed {seed}, {duration:.1f} s after the cut: {wall:.2f} s wall -> "
               f"{duration / wall:.2f} simulated s per wall s   "
-              f"[{evals} rhs evals, {steps} steps, {events} events, {wall / evals * 1e6:.2f} us/eval]")
+              f"[{evals} rhs evals, {steps} steps, {events} events; {per_eval[-1]:.2f} us per rhs eval, "
+              f"{per_step[-1]:.2f} us per step; rhs alone {rhs_us:.2f} us, so "
+              f"{(wall - evals * rhs_us * 1e-6) / steps * 1e6:.2f} us per step outside the rhs]")
     print(f"full model DDCB, median over seeds {list(DROP_SEEDS)}: {float(np.median(rates)):.2f} simulated s "
-          f"per wall s (range {min(rates):.2f}-{max(rates):.2f})   target >= 3 (issue 11; not reached, see README)")
+          f"per wall s (range {min(rates):.2f}-{max(rates):.2f}), {float(np.median(per_eval)):.2f} us per rhs eval, "
+          f"{float(np.median(per_step)):.2f} us per step, rhs alone {float(np.median(alone)):.2f} us   "
+          f"target >= 3 (issue 11; not reached, see README)")
     params, cut = cuts[DROP_SEEDS[0]]       # the scipy comparisons start from the first seed's cut
 
     results = {}

@@ -135,6 +135,44 @@ def test_dense_output_order(method, dense_order):
     assert _interpolant(m, -1.0, 0.1, 1.0) == pytest.approx(y1.real, abs=1e-14)
 
 
+@pytest.mark.parametrize("method", EXPLICIT)
+@pytest.mark.parametrize("hermite", [False, True])
+def test_grazing_check_reads_the_interpolant_the_step_writes(params, method, hermite):
+    """The contact check inside a step (stepper._penetration_on_interpolant, from shared
+    interpolant weights and six components) gives the penetration that the full interpolated
+    state (stepper.interpolate, the state the step writes and locates events on) gives by the
+    contact geometry of eq. 11, for each pair's interpolant and the cubic Hermite one DOP853's
+    pre-check uses: random stages, three interior points, both catcher bearings (to 1e-15 m,
+    rounding of sums of ~1e-4 m terms taken in another order)."""
+    from amb_plant import Plant
+    from amb_plant.model import layout as L
+    m = explicit_pair(method)
+    kind = S.DENSE_HERMITE if hermite else m.dense_kind
+    p = Plant(params, "ddcb", seed=1).p
+    rng = np.random.default_rng(method)
+    n = L.N_STATE
+    h = 2e-6
+    y0 = rng.normal(0.0, 1e-4, n)
+    k = rng.normal(0.0, 10.0, (m.n_stages + m.extra_c.shape[0], n))
+    y1 = y0 + h * (m.b @ k[:m.n_stages])
+    k[m.n_stages - 1] = rng.normal(0.0, 10.0, n)            # f(y1): any value, FSAL row
+    fd = np.zeros((7 if m.extra_c.shape[0] else 0, n))
+    if fd.shape[0]:
+        S.dop853_coefficients(h, y0, y1, k, m.n_stages, m.extra_d, fd)
+    w = np.empty(max(4, m.n_stages))
+    full = np.empty(n)
+    for theta in (0.25, 0.5, 0.75):
+        S.interpolate(theta, h, y0, y1, k, m.n_stages, kind, m.dense, fd, full)
+        for cb in range(L.N_CB):
+            z = (-1.0 if cb == 0 else 1.0) * params.rotor.cb_offset
+            b = L.ROTOR_SIZE + cb * L.CB_SIZE
+            dx = full[L.X] + z * full[L.TILT_Y] - full[b + L.CB_INNER_X]
+            dy = full[L.Y] - z * full[L.TILT_X] - full[b + L.CB_INNER_Y]
+            expected = math.hypot(dx, dy) - params.radial_clearance
+            got = S._penetration_on_interpolant(theta, h, y0, y1, k, m.n_stages, kind, m.dense, fd, p, cb, w)
+            assert got == pytest.approx(expected, abs=1e-15)
+
+
 def stability(m, z):
     k, y1 = _explicit_step(m, z, 1.0)
     return y1

@@ -157,6 +157,7 @@ def integrate_rosw(t, t_end, y, h, p, u, mode, rtol, atol, gamma, alpha, gammas,
     xvec = np.empty(nb)
     no_dense = np.zeros((0, 4))
     no_fd = np.zeros((0, n))
+    wts = np.empty(4)                # the Hermite interpolant's weights (locate_events)
     out_cap = out_t.shape[0]
 
     if not fsal_valid:
@@ -290,7 +291,7 @@ def integrate_rosw(t, t_end, y, h, p, u, mode, rtol, atol, gamma, alpha, gammas,
             kh[0, i] = f0[i]
             kh[1, i] = fnew[i]
         first, theta_event = locate_events(t, h, y, ynew, kh, 2, DENSE_HERMITE, no_dense, no_fd, p, u, mode, g0, g1,
-                                           ytmp, ftmp, auxtmp, gtmp, work, stats)
+                                           ytmp, ftmp, auxtmp, gtmp, work, stats, wts)
         t_stop = t + h if first < 0 else t + theta_event * h
         if out_dt > 0.0:
             out_n, out_next = write_outputs(t, h, t_stop, y, ynew, kh, 2, DENSE_HERMITE, no_dense, no_fd, out_dt,

@@ -212,14 +212,29 @@ def _event_at(theta, t0, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, yt
 N_GRAZE_SAMPLES = 3
 
 
-@njit(cache=True, error_model="numpy")
-def _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, i):
-    """Component i of the interpolant at theta (the same formulas as :func:`interpolate`)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _interpolant_weights(theta, h, n_stages, kind, dense, w):
+    """Weights of the interpolant at theta, shared by every component (the same formulas as
+    :func:`interpolate`): Shampine, w[s] multiplies k[s]; Hermite, w[0..3] multiply y0, y1,
+    k[0], k[n_stages - 1]; DOP853 needs none (its coefficients fd are per component)."""
+    t2 = theta * theta
+    t3 = t2 * theta
     if kind == DENSE_HERMITE:
-        t2 = theta * theta
-        t3 = t2 * theta
-        return ((2 * t3 - 3 * t2 + 1) * y0[i] + (-2 * t3 + 3 * t2) * y1[i]
-                + h * ((t3 - 2 * t2 + theta) * k[0, i] + (t3 - t2) * k[n_stages - 1, i]))
+        w[0] = 2 * t3 - 3 * t2 + 1
+        w[1] = -2 * t3 + 3 * t2
+        w[2] = h * (t3 - 2 * t2 + theta)
+        w[3] = h * (t3 - t2)
+    elif kind == DENSE_SHAMPINE:
+        t4 = t3 * theta
+        for s in range(n_stages):
+            w[s] = h * (dense[s, 0] * theta + dense[s, 1] * t2 + dense[s, 2] * t3 + dense[s, 3] * t4)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _component(theta, y0, y1, k, n_stages, kind, fd, w, i):
+    """Component i of the interpolant at theta, from the weights of :func:`_interpolant_weights`."""
+    if kind == DENSE_HERMITE:
+        return w[0] * y0[i] + w[1] * y1[i] + w[2] * k[0, i] + w[3] * k[n_stages - 1, i]
     if kind == DENSE_DOP853:
         u = 1.0 - theta
         v = fd[6, i] * theta + fd[5, i]
@@ -229,38 +244,37 @@ def _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, i):
         v = v * theta + fd[1, i]
         v = v * u + fd[0, i]
         return y0[i] + theta * v
-    t2 = theta * theta
-    t3 = t2 * theta
-    t4 = t3 * theta
     out = y0[i]
     for s in range(n_stages):
-        w = h * (dense[s, 0] * theta + dense[s, 1] * t2 + dense[s, 2] * t3 + dense[s, 3] * t4)
-        if w != 0.0:
-            out += w * k[s, i]
+        out += w[s] * k[s, i]
     return out
 
 
-@njit(cache=True, error_model="numpy")
-def _penetration_on_interpolant(theta, h, y0, y1, k, n_stages, kind, dense, fd, p, cb):
+@njit(cache=True, error_model="numpy", inline="always")
+def _penetration_on_interpolant(theta, h, y0, y1, k, n_stages, kind, dense, fd, p, cb, w):
     """Journal / inner race penetration of catcher bearing cb at theta: journal centre
-    (x + z theta_y, y - z theta_x) at z = -+l_b minus the race centre, minus the clearance (eq. 11)."""
+    (x + z theta_y, y - z theta_x) at z = -+l_b minus the race centre, minus the clearance (eq. 11).
+    ``w``: scratch of at least n_stages entries (the interpolant's weights, computed once here
+    for the six components instead of once per component and stage)."""
+    _interpolant_weights(theta, h, n_stages, kind, dense, w)
     z = -p[L.P_CB_OFFSET] if cb == 0 else p[L.P_CB_OFFSET]
     b = L.ROTOR_SIZE + cb * L.CB_SIZE
-    xj = (_component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.X)
-          + z * _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.TILT_Y))
-    yj = (_component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.Y)
-          - z * _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, L.TILT_X))
-    dx = xj - _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, b + L.CB_INNER_X)
-    dy = yj - _component(theta, h, y0, y1, k, n_stages, kind, dense, fd, b + L.CB_INNER_Y)
+    xj = (_component(theta, y0, y1, k, n_stages, kind, fd, w, L.X)
+          + z * _component(theta, y0, y1, k, n_stages, kind, fd, w, L.TILT_Y))
+    yj = (_component(theta, y0, y1, k, n_stages, kind, fd, w, L.Y)
+          - z * _component(theta, y0, y1, k, n_stages, kind, fd, w, L.TILT_X))
+    dx = xj - _component(theta, y0, y1, k, n_stages, kind, fd, w, b + L.CB_INNER_X)
+    dy = yj - _component(theta, y0, y1, k, n_stages, kind, fd, w, b + L.CB_INNER_Y)
     return math.sqrt(dx * dx + dy * dy) - p[L.P_RADIAL_CLEARANCE]
 
 
 @njit(cache=True, error_model="numpy")
 def locate_events(t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, g0, g1, ytmp, ftmp, auxtmp, gtmp,
-                  work, stats):
+                  work, stats, wts):
     """First event in (t, t + h]: a function >= 0 at the start and < 0 at the end of the step,
     its root bracketed by Illinois false position on the step's interpolant (the located theta is
-    on the < 0 side). Returns (event index or -1, theta)."""
+    on the < 0 side). ``wts``: scratch of at least max(4, n_stages) entries. Returns (event index
+    or -1, theta)."""
     first = -1
     theta_event = 2.0
     for ev in range(g0.shape[0]):
@@ -274,7 +288,7 @@ def locate_events(t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, g0, g1
             sign = -1.0 if mode[cb] == L.MODE_FREE else 1.0
             for q in range(1, N_GRAZE_SAMPLES + 1):
                 th = q / (N_GRAZE_SAMPLES + 1.0)
-                gq = sign * _penetration_on_interpolant(th, h, y0, y1, k, n_stages, kind, dense, fd, p, cb)
+                gq = sign * _penetration_on_interpolant(th, h, y0, y1, k, n_stages, kind, dense, fd, p, cb, wts)
                 if gq < 0.0:
                     # the event function itself at that point brackets the root
                     gq = _event_at(th, t, h, y0, y1, k, n_stages, kind, dense, fd, p, u, mode, ytmp, ftmp,
@@ -367,6 +381,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, e2, dense_kind, d
     g1 = np.empty(L.N_EVENT)
     gtmp = np.empty(L.N_EVENT)
     work = np.zeros(WORK_SIZE)
+    wts = np.empty(max(4, n_stages))
     out_cap = out_t.shape[0]
     two_estimators = e2.shape[0] > 0
 
@@ -484,7 +499,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, e2, dense_kind, d
                         for q in range(1, N_GRAZE_SAMPLES + 1):
                             th = q / (N_GRAZE_SAMPLES + 1.0)
                             if sign * _penetration_on_interpolant(th, h, y, ynew, k, n_stages, DENSE_HERMITE, dense,
-                                                                  fd, p, cb) < 0.0:
+                                                                  fd, p, cb, wts) < 0.0:
                                 need_dense = True
             if need_dense:
                 _prepare_dop853(t, h, y, ynew, k, n_stages, extra_a, extra_c, extra_d, p, u, mode, ystage, ftmp,
@@ -493,7 +508,7 @@ def integrate(t, t_end, y, h, p, u, mode, rtol, atol, c, a, e, e2, dense_kind, d
         if n_extra and not need_dense:
             kind_now = DENSE_HERMITE      # DOP853 without its extra stages: nothing to locate or write
         first, theta_event = locate_events(t, h, y, ynew, k, n_stages, kind_now, dense, fd, p, u, mode, g0, g1,
-                                           ytmp, ftmp, auxtmp, gtmp, work, stats)
+                                           ytmp, ftmp, auxtmp, gtmp, work, stats, wts)
 
         t_stop = t + h if first < 0 else t + theta_event * h
         if out_dt > 0.0:
