@@ -76,6 +76,8 @@ NONLINEAR_VARIANT = {"amb.force_model": "nonlinear", "amb.saturation_flux_densit
 
 #: lines of the zoomed multisine around the peak between the grid's lines (the centre and two each side)
 ZOOM_LINES = 5
+#: halvings of the excitation's amplitude tried while a coil's command reaches the current limit
+SATURATION_RETRIES = 4
 
 #: the levitated orbit counts as growing when its last revolution's peak radius exceeds the first's by this
 GROWTH_LIMIT = 1.02
@@ -345,12 +347,13 @@ def probe_radius(volts, params) -> float:
     return max(math.hypot(d[0], d[1]), math.hypot(d[2], d[3]))
 
 
-def run_loop(plant, ctrl: EmbeddedController, n: int, probe=None, guard_m=None, progress=None):
+def run_loop(plant, ctrl: EmbeddedController, n: int, probe=None, guard_m=None, progress=None, current=None):
     """n control samples of the embedded loop with ``probe`` (n x 4 V, optional) injected.
 
     Returns (seen, before): the volts the law saw and the probe volts before the injection point
-    (n x 4 each). Raises :class:`_Stopped` when a journal touches a catcher bearing or the
-    probe-plane radius passes ``guard_m``.
+    (n x 4 each). ``current`` (optional, n): filled with the largest |i_c| (A) of the four coils'
+    commands held at each sample. Raises :class:`_Stopped` when a journal touches a catcher
+    bearing or the probe-plane radius passes ``guard_m``.
     """
     ts = ctrl.sample_time
     k0 = int(round(plant.t / ts))
@@ -362,6 +365,10 @@ def run_loop(plant, ctrl: EmbeddedController, n: int, probe=None, guard_m=None, 
     for j in range(n):
         v = ctrl.step(plant, None if probe is None else probe[j])
         seen[j] = v
+        if current is not None:
+            u = plant.u
+            current[j] = max(abs(u[L.U_CURRENT]), abs(u[L.U_CURRENT + 1]), abs(u[L.U_CURRENT + 2]),
+                             abs(u[L.U_CURRENT + 3]))
         try:
             plant.advance((k0 + j + 1) * ts)
         except PlantError as exc:
@@ -469,15 +476,42 @@ def harmonic_near(f_hz: float, speed_hz: float, within_hz: float):
     return h if abs(f_hz - h * speed_hz) <= within_hz else None
 
 
-def _excite(plant, ctrl, reference, axis_index, sequence, n_total, guard, progress):
+def _excite(plant, ctrl, reference, axis_index, sequence, n_total, guard, progress, current=None):
     """Run n_total samples with the periodic ``sequence`` at the probe of one axis; returns
     (injected, V' less the reference, V before the injection point, less the reference)."""
     inj = np.zeros((n_total, 4))
     reps = -(-n_total // len(sequence))
     inj[:, axis_index] = np.tile(sequence, reps)[:n_total]
-    seen, before = run_loop(plant, ctrl, n_total, inj, guard, progress)
+    seen, before = run_loop(plant, ctrl, n_total, inj, guard, progress, current)
     ref = reference.seen(n_total)
     return inj[:, axis_index], seen[:, axis_index] - ref[:, axis_index], before
+
+
+def excite_linear(plant, ctrl, reference, axis_index, make_sequence, n_total, amplitude, guard, progress=None):
+    """:func:`_excite` from copies of ``plant``/``ctrl`` with ``make_sequence(amplitude)``, the
+    amplitude halved and the run repeated (from the same state) while a coil's command reaches the
+    law's current limit (the clip |i_c| <= i_max makes the loop nonlinear: its intermodulation lands
+    on the lines, a few % at the peak). Returns (injected, V', V, amplitude, samples run, note)."""
+    limit = ctrl.gains.current_limit * (1.0 - 1e-9)
+    samples, note, first = 0, "", amplitude
+    for attempt in range(SATURATION_RETRIES + 1):
+        p, c = _snapshot(plant, ctrl)
+        current = np.zeros(n_total)
+        e, y, before = _excite(p, c, reference, axis_index, make_sequence(amplitude), n_total, guard, progress,
+                               current)
+        samples += n_total
+        peak_i = float(np.max(current))
+        if peak_i < limit:
+            break
+        if attempt == SATURATION_RETRIES:
+            note = (f"the control current still reaches the {ctrl.gains.current_limit:g} A limit at "
+                    f"{amplitude:.4g} V: the law saturates, the lines are not those of the linear loop")
+            return e, y, before, amplitude, samples, note
+        amplitude *= 0.5
+    if amplitude < first:
+        note = (f"excitation amplitude halved from {first:.4g} to {amplitude:.4g} V: at {first:.4g} V a coil's "
+                f"command reached the {ctrl.gains.current_limit:g} A limit (the law saturates)")
+    return e, y, before, amplitude, samples, note
 
 
 def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amplitude: float, avoid_hz: float,
@@ -494,10 +528,12 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     guard = GUARD_FRACTION * params.radial_clearance
     if reference is None:
         reference = Reference(plant, ctrl, guard, progress)
-    zoom_plant, zoom_ctrl = _snapshot(plant, ctrl)
     n = ex.length
+    requested = amplitude
     try:
-        e, y, before = _excite(plant, ctrl, reference, ex.axis, ex.sequence, n, guard, progress)
+        e, y, before, amplitude, samples, note = excite_linear(plant, ctrl, reference, ex.axis,
+                                                               lambda a: ex.sequence * (a / requested), n,
+                                                               amplitude, guard, progress)
     except _Stopped as stop:
         return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude, stable=False,
                              reason=f"unstable during the {axis} measurement: {stop.reason}", max_radius_m=guard)
@@ -507,10 +543,10 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     d = before / g - 0.5 * params.amb.air_gap
     radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
     res = ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep,
-                        resolution_hz=1.0 / (ex.period * ts), samples=n)
+                        resolution_hz=1.0 / (ex.period * ts), samples=samples, note=note)
     if options.zoom and f.size >= 3:
         try:
-            zoom_lines(res, zoom_plant, zoom_ctrl, reference, ex.axis, options, amplitude, guard, progress)
+            zoom_lines(res, plant, ctrl, reference, ex.axis, options, amplitude, guard, progress)
         except _Stopped as stop:
             res.stable = False
             res.reason = f"unstable during the {axis} zoom around {res.zoom_center_hz:g} Hz: {stop.reason}"
@@ -532,12 +568,15 @@ def zoom_lines(res: ChannelResult, plant, ctrl, reference, axis_index, options, 
     half = ZOOM_LINES // 2
     bins = np.arange(m - half, m + half + 1)
     bins = bins[(bins >= 1) & (bins < n // 2)]
-    seq = schroeder_multisine(n, bins, amplitude)
     total = (max(1, options.settle_periods) + 1) * n
-    e, y, _ = _excite(plant, ctrl, reference, axis_index, seq, total, guard, progress)
+    e, y, _, used, samples, note = excite_linear(plant, ctrl, reference, axis_index,
+                                                 lambda a: schroeder_multisine(n, bins, a), total, amplitude,
+                                                 guard, progress)
     f, gs, go, _, _ = line_response(n, bins, bins / (n * ts), e, y, max(1, options.settle_periods), 1)
     res.zoom_f_hz, res.zoom_g_s, res.zoom_g_o = f, gs, go
-    res.samples += total
+    res.samples += samples
+    if note:
+        res.note = "; ".join(x for x in (res.note, f"zoom: {note}") if x)
 
 
 # ---- lift-off and restore ---------------------------------------------------------------------
@@ -761,6 +800,10 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
         res.speed_hz = avoid
         result.sensitivity[axis] = res
         samples += res.samples
+        if res.note:
+            say(f"{axis}: {res.note}")
+        if res.stable and 0 < res.amplitude_V < amplitude:
+            amplitude = res.amplitude_V         # the next axes start where this one stopped saturating
         if res.stable:
             say(f"{axis}: {res.describe_peak()}")
         else:
