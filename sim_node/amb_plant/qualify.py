@@ -76,6 +76,9 @@ NONLINEAR_VARIANT = {"amb.force_model": "nonlinear", "amb.saturation_flux_densit
 
 #: lines of the zoomed multisine around the peak between the grid's lines (the centre and two each side)
 ZOOM_LINES = 5
+#: largest accepted change of a line from one measured period to the next (relative; 7e-3 = 0.4 deg):
+#: above it the lines are still settling (the slow integrator mode, tau ~ 0.18 s) and a note says so
+REPEATABILITY_LIMIT = math.radians(0.4)
 #: halvings of the excitation's amplitude tried while a coil's command reaches the current limit
 SATURATION_RETRIES = 4
 
@@ -544,6 +547,10 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
     res = ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep,
                         resolution_hz=1.0 / (ex.period * ts), samples=samples, note=note)
+    if rep > REPEATABILITY_LIMIT:
+        res.note = "; ".join(x for x in (res.note, (
+            f"lines still settling: a line changed by {100 * rep:.2g} % from one period to the next (more than "
+            f"{100 * REPEATABILITY_LIMIT:.2g} % = 0.4 deg): measure with more settle periods")) if x)
     if options.zoom and f.size >= 3:
         try:
             zoom_lines(res, plant, ctrl, reference, ex.axis, options, amplitude, guard, progress)

@@ -19,6 +19,7 @@ import pytest
 import _analytic as A
 from amb_control.lti import design_from_mapping
 from amb_plant import load_parameters
+from amb_plant import qualify as Q
 from amb_plant.qualify import QualifyOptions, qualify, sensitivity_zone
 
 FAST = dict(channels=("x1",), f_min_hz=20.0, f_max_hz=5100.0, resolution_hz=20.0, settle_periods=1, periods=1,
@@ -151,3 +152,27 @@ def test_a_peak_at_the_running_speed_is_measured_and_flagged():
     assert ch.zone == "D"
     assert ch.harmonic == 1 and ch.as_json()["peak_next_to_harmonic"] == 1
     assert "NEXT TO THE RUNNING SPEED's 1x harmonic" in ch.describe_peak()
+
+
+def test_the_default_run_of_the_paper_pid_finds_the_continuous_peak_and_the_low_lines():
+    """The default options (lines every 10 Hz from 10 Hz to 5.1 kHz, one settling and two measured
+    periods, the amplitude rule's excitation), axis x1. The rule's amplitude (0.085 V) drove the
+    coil command into the law's 1 A clip: the clipped loop's intermodulation sat on every line, the
+    180 Hz line read 1.729, 2.4 % above the analytic 1.688, the 10 Hz line 14 % off. Now the run is
+    repeated at half the amplitude (noted), and the peak is within 1 % and 2 Hz of the analytic
+    loop's continuous maximum (a fine search, not the lines), the 10 Hz line within the 0.4 deg the
+    documentation states, the repeatability below the limit the settling note uses."""
+    params = load_parameters()
+    peak, f_peak = _continuous_peak(params)
+    ch = qualify(params, None, QualifyOptions(channels=("x1",), liftoff=False, restore=False)).sensitivity["x1"]
+    assert ch.stable, ch.reason
+    assert ch.resolution_hz == pytest.approx(10.0) and ch.f_hz[-1] >= 5000.0
+    assert "halved" in ch.note, ch.note
+    assert ch.peak == pytest.approx(peak, rel=0.01)
+    assert abs(ch.peak_hz - f_peak) <= 2.0
+    expected = A.sensitivity(params, ch.f_hz[:1])[0, 0]
+    assert ch.f_hz[0] == pytest.approx(10.0)
+    assert abs(np.degrees(np.angle(ch.g_s[0] / expected))) < 0.4
+    assert abs(abs(ch.g_s[0]) / abs(expected) - 1) < 0.01
+    assert ch.repeatability < Q.REPEATABILITY_LIMIT
+    assert "settling" not in ch.note
