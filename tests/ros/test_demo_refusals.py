@@ -23,3 +23,26 @@ def test_demo_refuses_an_after_drop_outside_its_range(tmp_path, domain, value):
     assert lines[0].startswith(f"amb-bench demo: --after-drop {float(value)!r} is refused: accepted (0, 3600] s"), lines
     assert p.stdout == ""
     assert not bags.exists(), "nothing written"
+
+
+@pytest.mark.parametrize("argv, option, accepted", [
+    (["fail", "--wait", "-2"], "--wait", "(0, inf)"),
+    (["fail", "--timeout", "-1"], "--timeout", "(0, inf)"),
+    (["restore", "--timeout", "0"], "--timeout", "(0, inf)"),
+    (["demo", "--timeout", "-5"], "--timeout", "(0, inf)"),
+    (["demo", "--seed", "-1"], "--seed", "[0, 2147483647]"),
+    (["qualify", "--timeout", "nan"], "--timeout", "(0, inf)"),
+    (["up", "--stop-grace", "-1"], "--stop-grace", "[0, inf)"),
+])
+def test_amb_bench_waits_and_seed_are_refused_before_any_work(tmp_path, domain, argv, option, accepted):
+    """A wait that cannot be honoured (negative, zero, nan) or a seed sim_node would refuse only after
+    the benches started is refused by amb-bench itself: exit 2, the option, the value and the range
+    named, nothing started (a bench or a service wait would outlast the subprocess timeout)."""
+    env = {**os.environ, **domain.env()}
+    p = subprocess.run([sys.executable, "-m", "sim_node.bringup", *argv], cwd=tmp_path,
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    last = p.stderr.strip().splitlines()[-1]
+    assert f"argument {option}: '{argv[-1]}' is refused: accepted" in last and accepted in last, last
+    assert p.stdout == "" and "Traceback" not in p.stderr
+    assert not (tmp_path / "bags").exists(), "nothing written"
