@@ -89,3 +89,20 @@ def test_missing_source(tmp_path):
 def test_non_numeric_key(tmp_path, targets):
     r = run([targets, "--fit", "catcher_bearing.palmgren_load=0:1"], tmp_path)
     _refused(r, tmp_path, "catcher_bearing.palmgren_load", "not a number")
+
+
+def test_the_examples_of_the_help_are_accepted_with_the_default_parameters(tmp_path, targets):
+    """Every --fit of amb-calibrate's own --help examples passes the input checks with paper.yaml's
+    defaults (a box corner with mu_dynamic above mu_static = 0.2, or a key paper.yaml does not
+    have, was refused): pointed at an unreachable scheduler, the call gets past the checks to the
+    engine (exit 3, the documented code of an engine that cannot be reached), not exit 2."""
+    helptext = subprocess.run([str(BIN / "amb-calibrate"), "--help"], capture_output=True, text=True,
+                              timeout=300).stdout
+    fits = sorted({word for word in helptext.replace("\\", " ").split() if "=" in word and ":" in word
+                   and not word.startswith("-") and "KEY" not in word})
+    assert fits, helptext
+    args = [targets]
+    for fit in fits:
+        args += ["--fit", fit]
+    r = run([*args, "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "1"], tmp_path)
+    assert r.returncode == 3, (fits, r.returncode, r.stderr)

@@ -1,7 +1,7 @@
 """amb-calibrate: fit paper.yaml parameters of the model to a recorded drop or to target figures.
 
-    amb-calibrate bags/<run> --fit contact.mu_dynamic=0.05:0.3 --out runs/cal
-    amb-calibrate targets.yaml --fit contact.mu_dynamic=0.05:0.3 --fit contact.damping_Ns_per_m=100:2000 \\
+    amb-calibrate bags/<run> --fit contact.mu_dynamic=0.05:0.19 --out runs/cal
+    amb-calibrate targets.yaml --fit contact.mu_dynamic=0.05:0.19 --fit contact.damping_factor_s_per_m=0.05:0.5 \\
         --out runs/cal --catcher ddcb --seeds 4 --workers 2
     amb-calibrate targets.yaml --fit KEY=LO:HI --out runs/cal --scheduler tcp://head-node:8786
 
