@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
-TOOLS = ("amb-drop", "amb-qualify", "amb-campaign", "amb-bench", "amb-analyze", "amb-bag-repair")
+TOOLS = ("amb-drop", "amb-qualify", "amb-campaign", "amb-bench", "amb-analyze", "amb-bag-repair", "amb-calibrate")
 SUBCOMMANDS = {"amb-bench": ("up", "fail", "restore", "demo", "qualify"), "amb-campaign": ("run", "status", "report")}
 # a real run is a command that takes seconds; generous for a loaded machine
 RUN_TIMEOUT_S = 900
