@@ -6,7 +6,7 @@ What is checked: the command exits 0 and names its two bags; each bag is one cat
 custom data and the catcher the report names), holds exactly one power cut and the truth rows of
 its whole window [t_cut - pre_trigger, t_cut + 0.25 s]; the report's summary.json has, for each
 run, the cut time of the bag's power_cut event, the peak contact force and peak journal radius of
-the left catcher bearing from those rows (plain numpy here, the definitions of MODEL.md 10), the
+the left catcher bearing from those rows (plain numpy here, the definitions of docs/model.md §10), the
 heat at 0.2 s, and the DDCB/SDCB ratio of the peak forces; the five figures are PNG files.
 """
 from __future__ import annotations

@@ -15,7 +15,7 @@ analysis (:func:`amb_daq.report.run_metrics`, its ``daq`` part: :func:`amb_daq.m
 Figures (one catcher bearing, the left one, as amb-analyze):
 
 ========================  =============================================================  ====
-name                      definition (MODEL.md section 10)                               unit
+name                      definition (docs/model.md §10)                                unit
 ========================  =============================================================  ====
 ``t_bi_s``                inner-race spin-up time t_bi (stripe speeds within 10 % 20 ms)  s
 ``t_bo_s``                intermediate-race spin-up time t_bo (95 % of the fitted ratio)  s
