@@ -2,10 +2,13 @@
 equivalent), the recorder's state, and whether a bench already runs on this domain."""
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
@@ -220,11 +223,41 @@ def bench_on_graph(nodes, namespace="/amb", wait=GRAPH_WAIT_S) -> list[str]:
         rclpy.shutdown(context=ctx)
 
 
+#: an amb-bench process that starts a bench holds an flock on its domain's file here for its whole
+#: life (the kernel drops it when the process ends, however it ends), so a second one is refused
+#: even while the first one's nodes are still starting and not yet on the graph
+BENCH_LOCK_DIR = Path(tempfile.gettempdir()) / "amb_bench_up"
+_held_domain_locks: dict[str, object] = {}
+
+
+def hold_domain_lock(domain: str) -> bool:
+    """Take this process's lock of ``domain`` (idempotent); False when another process holds it."""
+    if domain in _held_domain_locks:
+        return True
+    BENCH_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    f = open(BENCH_LOCK_DIR / f"{domain}.lock", "w")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        return False
+    _held_domain_locks[domain] = f
+    return True
+
+
 def refuse_if_bench_running(prog: str, nodes) -> None:
-    """Exit (code 2, one line naming the domain) when a bench is on this domain already."""
+    """Exit (code 2, one line naming the domain) when a bench is on this domain already: another
+    amb-bench holds the domain's lock (its nodes may still be starting), or bench nodes are on the
+    graph (started by other means, or left by a killed amb-bench)."""
     found = bench_on_graph(nodes)
     if found:
         domain = os.environ.get("ROS_DOMAIN_ID") or "0 (ROS_DOMAIN_ID unset)"
         print(f"{prog}: refused: a bench is already running on ROS_DOMAIN_ID={domain} ({'; '.join(found)}); "
               f"stop it, or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+    if not hold_domain_lock(os.environ.get("ROS_DOMAIN_ID") or "0"):
+        domain = os.environ.get("ROS_DOMAIN_ID") or "0 (ROS_DOMAIN_ID unset)"
+        print(f"{prog}: refused: a bench is already running on ROS_DOMAIN_ID={domain} (another amb-bench "
+              f"holds {BENCH_LOCK_DIR}; its nodes may still be starting); stop it, or choose another "
+              f"ROS_DOMAIN_ID", file=sys.stderr, flush=True)
         raise SystemExit(2)

@@ -1,0 +1,54 @@
+"""A second `amb-bench up` on a domain is refused while the first one's nodes are still starting
+(outside tester's finding: the graph check alone let a second bench in 12 s after the first on a
+busy machine, before the first one's nodes were on the graph, and the two shared one loop)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+from _graph import STARTUP_S
+
+
+def test_a_second_amb_bench_up_is_refused_while_the_first_is_still_starting(domain):
+    env = {**os.environ, **domain.env()}
+    cmd = [sys.executable, "-m", "sim_node.bringup", "up", "--no-daq"]
+    first = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        # amb-bench prints its first line once it took the domain and before any node starts
+        line = first.stdout.readline()
+        assert line, "the first amb-bench ended at once"
+        # held there, as a loaded machine holds it: its nodes are not on the graph yet
+        os.kill(first.pid, signal.SIGSTOP)
+        second = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            text, _ = second.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            second.send_signal(signal.SIGINT)
+            text, _ = second.communicate(timeout=STARTUP_S)
+            raise AssertionError(f"a second bench came up beside the first: {text}") from None
+        finally:
+            os.kill(first.pid, signal.SIGCONT)
+        out = [ln for ln in text.splitlines() if ln.strip()]
+        assert second.returncode == 2, out
+        assert len(out) == 1 and "refused" in out[0] and f"ROS_DOMAIN_ID={domain.id}" in out[0], out
+    finally:
+        first.send_signal(signal.SIGINT)
+        try:
+            first.communicate(timeout=STARTUP_S)
+        except subprocess.TimeoutExpired:
+            first.kill()
+            first.communicate()
+    # the lock goes with the process: a new bench on the domain is not refused by it
+    again = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = again.stdout.readline()
+        assert "refused" not in line, line
+    finally:
+        again.send_signal(signal.SIGINT)
+        try:
+            again.communicate(timeout=STARTUP_S)
+        except subprocess.TimeoutExpired:
+            again.kill()
+            again.communicate()
