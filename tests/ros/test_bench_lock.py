@@ -11,6 +11,16 @@ import sys
 from _graph import STARTUP_S
 
 
+def _stop(bench: subprocess.Popen) -> None:
+    """Ctrl-C an amb-bench (it stops its nodes), SIGKILL if it outlasts the start-up allowance."""
+    bench.send_signal(signal.SIGINT)
+    try:
+        bench.communicate(timeout=STARTUP_S)
+    except subprocess.TimeoutExpired:
+        bench.kill()
+        bench.communicate()
+
+
 def test_a_second_amb_bench_up_is_refused_while_the_first_is_still_starting(domain):
     env = {**os.environ, **domain.env()}
     cmd = [sys.executable, "-m", "sim_node.bringup", "up", "--no-daq"]
@@ -34,21 +44,11 @@ def test_a_second_amb_bench_up_is_refused_while_the_first_is_still_starting(doma
         assert second.returncode == 2, out
         assert len(out) == 1 and "refused" in out[0] and f"ROS_DOMAIN_ID={domain.id}" in out[0], out
     finally:
-        first.send_signal(signal.SIGINT)
-        try:
-            first.communicate(timeout=STARTUP_S)
-        except subprocess.TimeoutExpired:
-            first.kill()
-            first.communicate()
+        _stop(first)
     # the lock goes with the process: a new bench on the domain is not refused by it
     again = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = again.stdout.readline()
         assert "refused" not in line, line
     finally:
-        again.send_signal(signal.SIGINT)
-        try:
-            again.communicate(timeout=STARTUP_S)
-        except subprocess.TimeoutExpired:
-            again.kill()
-            again.communicate()
+        _stop(again)
