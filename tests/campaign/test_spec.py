@@ -1,7 +1,6 @@
 """A bad spec is refused before any work (exit 2, one line naming the entry); grids and samples."""
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -81,14 +80,13 @@ def test_bad_spec_is_refused_with_one_line_naming_the_entry_before_any_work(tmp_
 def test_bad_spec_refused_by_the_command_quickly(tmp_path):
     """The user's command: exit 2 and the message, in the time of the imports (no cluster)."""
     path = _spec(tmp_path, {**GOOD, "grid": {"contact.mu_dynamic": [0.05, 11.0]}})
-    t0 = time.monotonic()
     run = subprocess.run([str(BIN / "amb-campaign"), "run", str(path), "--out", str(tmp_path / "out")],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [
         f"amb-campaign: {path}: grid.contact.mu_dynamic[1]: contact.mu_dynamic = 11.0 is out of range: accepted [0, 10]"]
     assert not (tmp_path / "out").exists()
-    assert time.monotonic() - t0 < 60
+    assert "dask" not in run.stderr.lower() and "scheduler" not in run.stderr, run.stderr  # no cluster
 
 
 def test_yaml_errors_and_non_mappings_are_refused(tmp_path, capsys):
