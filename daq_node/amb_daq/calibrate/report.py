@@ -22,6 +22,17 @@ SPEED_LINES = (("speed_rotor", "rotor"), ("speed_cb_left_inner_race", "inner rac
                ("speed_cb_left_intermediate_race", "intermediate race"))
 
 
+def _save(fig, ax, title: str, path: Path, legend_columns: int = 1) -> str:
+    """Title, grid and legend of one report figure; written to ``path`` and closed. Its file name."""
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=legend_columns)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
 def figures(result, recording, out: Path) -> list[str]:
     model = result["_model_traces"]
     names = []
@@ -34,13 +45,7 @@ def figures(result, recording, out: Path) -> list[str]:
     ax.set_aspect("equal")
     ax.set_xlabel("x at the CB (um, probes)")
     ax.set_ylabel("y at the CB (um, probes)")
-    ax.set_title("orbit, left CB")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "orbit.png", dpi=110)
-    plt.close(fig)
-    names.append("orbit.png")
+    names.append(_save(fig, ax, "orbit, left CB", out / "orbit.png"))
 
     fig, ax = plt.subplots(figsize=(7.5, 4))
     colours = ("tab:blue", "tab:orange", "tab:green")
@@ -53,13 +58,7 @@ def figures(result, recording, out: Path) -> list[str]:
             ax.plot(recording["speed_t"], recording[key], color=c, lw=1.4, ls="--", label=f"{label} (recording)")
     ax.set_xlabel("time after power cut (s)")
     ax.set_ylabel("stripe speed (rad/s)")
-    ax.set_title("race speeds, left CB")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(out / "speeds.png", dpi=110)
-    plt.close(fig)
-    names.append("speeds.png")
+    names.append(_save(fig, ax, "race speeds, left CB", out / "speeds.png", legend_columns=2))
 
     fig, ax = plt.subplots(figsize=(7.5, 3.6))
     for i, tr in enumerate(model):
@@ -70,13 +69,7 @@ def figures(result, recording, out: Path) -> list[str]:
         ax.plot(recording["temperature_t"], recording["temperature_C"], "k--", lw=1.2, label="recording")
     ax.set_xlabel("time after power cut (s)")
     ax.set_ylabel("inner race, IR thermometer (degC)")
-    ax.set_title("temperature, left CB")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "temperature.png", dpi=110)
-    plt.close(fig)
-    names.append("temperature.png")
+    names.append(_save(fig, ax, "temperature, left CB", out / "temperature.png"))
     return names
 
 
