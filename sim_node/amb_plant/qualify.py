@@ -390,13 +390,6 @@ def run_loop(plant, ctrl: EmbeddedController, n: int, probe=None, guard_m=None, 
     return seen, before
 
 
-def estimate_lines(excitation, injected, seen, settle_periods, periods):
-    """(f, G_s, G_o, repeatability) on the multisine's lines from the period-averaged DFT."""
-    f, gs, go, rep, _ = line_response(excitation.period, excitation.line_bins, excitation.lines_hz, injected, seen,
-                                      settle_periods, periods)
-    return f, gs, go, rep
-
-
 def line_response(n, bins, lines_hz, injected, seen, settle_periods, periods):
     """(f, G_s, G_o, repeatability, per-period G_s) on ``bins`` of a period of n samples.
 
@@ -507,14 +500,43 @@ def excite_linear(plant, ctrl, reference, axis_index, make_sequence, n_total, am
         if peak_i < limit:
             break
         if attempt == SATURATION_RETRIES:
-            note = (f"the control current still reaches the {ctrl.gains.current_limit:g} A limit at "
-                    f"{amplitude:.4g} V: the law saturates, the lines are not those of the linear loop")
-            return e, y, before, amplitude, samples, note
+            return e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, True)
         amplitude *= 0.5
+    return e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, False)
+
+
+def saturation_note(first: float, amplitude: float, limit_A: float, still_saturated: bool) -> str:
+    """What the amplitude rule did when a coil's command reached the law's current limit ("" = nothing)."""
+    if still_saturated:
+        return (f"the control current still reaches the {limit_A:g} A limit at {amplitude:.4g} V: the law "
+                f"saturates, the lines are not those of the linear loop")
     if amplitude < first:
-        note = (f"excitation amplitude halved from {first:.4g} to {amplitude:.4g} V: at {first:.4g} V a coil's "
-                f"command reached the {ctrl.gains.current_limit:g} A limit (the law saturates)")
-    return e, y, before, amplitude, samples, note
+        return (f"excitation amplitude halved from {first:.4g} to {amplitude:.4g} V: at {first:.4g} V a coil's "
+                f"command reached the {limit_A:g} A limit (the law saturates)")
+    return ""
+
+
+def repeatability_note(rep: float) -> str:
+    """The warning when a line still changed by more than REPEATABILITY_LIMIT between the last periods."""
+    if rep <= REPEATABILITY_LIMIT:
+        return ""
+    return (f"lines still settling: a line changed by {100 * rep:.2g} % from one period to the next (more than "
+            f"{100 * REPEATABILITY_LIMIT:.2g} % = 0.4 deg): measure with more settle periods")
+
+
+def zoom_plan(f_hz, g_s, resolution_hz: float, sample_time: float):
+    """(centre f* Hz, period n samples, line bins) of the zoomed multisine around the peak between lines.
+
+    f* is the vertex of the parabola through the largest line and its neighbours; the period is a
+    whole number m of cycles of f* (m = f*/resolution rounded, whole samples), so f* is a line of
+    its own and the ZOOM_LINES lines sit every ~resolution beside it.
+    """
+    centre = peak_between_lines(f_hz, g_s)
+    m = max(ZOOM_LINES // 2 + 1, int(round(centre / resolution_hz)))
+    n = int(round(m / (centre * sample_time)))
+    half = ZOOM_LINES // 2
+    bins = np.arange(m - half, m + half + 1)
+    return centre, n, bins[(bins >= 1) & (bins < n // 2)]
 
 
 def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amplitude: float, avoid_hz: float,
@@ -547,10 +569,7 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
     res = ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep,
                         resolution_hz=1.0 / (ex.period * ts), samples=samples, note=note)
-    if rep > REPEATABILITY_LIMIT:
-        res.note = "; ".join(x for x in (res.note, (
-            f"lines still settling: a line changed by {100 * rep:.2g} % from one period to the next (more than "
-            f"{100 * REPEATABILITY_LIMIT:.2g} % = 0.4 deg): measure with more settle periods")) if x)
+    res.note = "; ".join(x for x in (res.note, repeatability_note(rep)) if x)
     if options.zoom and f.size >= 3:
         try:
             zoom_lines(res, plant, ctrl, reference, ex.axis, options, amplitude, guard, progress)
@@ -561,20 +580,10 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
 
 
 def zoom_lines(res: ChannelResult, plant, ctrl, reference, axis_index, options, amplitude, guard, progress=None):
-    """Measure ZOOM_LINES lines around the peak between the grid's lines (``res`` updated in place).
-
-    The centre f* is the vertex of the parabola through the largest line and its neighbours; the
-    zoomed multisine's period is a whole number m of cycles of f* (m = f*/resolution rounded,
-    whole samples), so f* is a line of its own and the others sit every ~resolution beside it.
-    """
+    """Measure ZOOM_LINES lines around the peak between the grid's lines (``res`` updated in place;
+    the lines: :func:`zoom_plan`)."""
     ts = ctrl.sample_time
-    centre = peak_between_lines(res.f_hz, res.g_s)
-    res.zoom_center_hz = centre
-    m = max(ZOOM_LINES // 2 + 1, int(round(centre / res.resolution_hz)))
-    n = int(round(m / (centre * ts)))
-    half = ZOOM_LINES // 2
-    bins = np.arange(m - half, m + half + 1)
-    bins = bins[(bins >= 1) & (bins < n // 2)]
+    res.zoom_center_hz, n, bins = zoom_plan(res.f_hz, res.g_s, res.resolution_hz, ts)
     total = (max(1, options.settle_periods) + 1) * n
     e, y, _, used, samples, note = excite_linear(plant, ctrl, reference, axis_index,
                                                  lambda a: schroeder_multisine(n, bins, a), total, amplitude,

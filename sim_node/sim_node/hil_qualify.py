@@ -4,9 +4,12 @@ The client never sees the controller: it drives sim_node's excitation port (the 
 parameter, rcl_interfaces/SetParameters) and reads what the plant published -- ``truth/loop``
 (the volts after the injection point, V' = V + E, as sent on sensor_voltage; the held currents)
 and ``truth/excitation`` (E) -- so controller_node, a controller of the user's on the HIL
-topics, or sim_node's embedded placement are measured alike. Per axis: a multisine (as
-amb-qualify's) from the next sample on, G_s = V'/E on its lines (:func:`amb_plant.qualify.estimate_lines`).
-The orbit is graded from truth/loop before any excitation.
+topics, or sim_node's embedded placement are measured alike. Per axis, as amb-qualify does: a
+multisine from the next sample on, G_s = V'/E on its lines (:func:`amb_plant.qualify.line_response`),
+the running speed's harmonics included (the unbalance response, fitted before the first
+excitation, is subtracted: :class:`UnbalanceResponse`), the amplitude halved while a coil's command
+reaches the current limit, then a zoomed multisine around the peak between lines. The orbit is
+graded from truth/loop before any excitation.
 
 What the sweep depends on comes from the running bench, not from local files: the physics
 (sim_node's ``physics_file``/``physics_overrides``: clearance, probe sensitivity, air gap), the
@@ -47,9 +50,10 @@ from std_srvs.srv import Trigger
 
 from amb_params import ParameterError, load_parameters
 from amb_ros.rosparams import StartupError, load_physics
-from amb_plant.excitation import ExcitationError, check_amplitude, parse_request
-from amb_plant.qualify import (GUARD_FRACTION, ChannelResult, QualifyOptions, QualifyResult, analyse_transient,
-                               estimate_lines, orbit_zone)
+from amb_plant.excitation import AXES, ExcitationError, check_amplitude, parse_request
+from amb_plant.qualify import (GUARD_FRACTION, SATURATION_RETRIES, ChannelResult, QualifyOptions, QualifyResult,
+                               analyse_transient, line_response, orbit_zone, repeatability_note, saturation_note,
+                               zoom_plan)
 from amb_ros import lockstep
 
 from .injection import EXCITATION_TOPIC
@@ -211,15 +215,49 @@ def _radius(v, params):
     return np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3])), d
 
 
-def measure_channel_hil(client: BenchClient, params, axis, options, amplitude, avoid_hz, ts, timeout, log):
-    resolution = options.resolution_hz
-    if avoid_hz > 0:
-        resolution = avoid_hz / max(1, round(avoid_hz / resolution))
-    request = {"signal": "multisine", "point": "probe", "channel": axis, "amplitude": amplitude,
-               "f_min_hz": options.f_min_hz, "f_max_hz": options.f_max_hz, "resolution_hz": resolution,
-               "avoid_hz": avoid_hz, "periods": options.settle_periods + options.periods}
+class UnbalanceResponse:
+    """V'_u(t_k), the loop's response without excitation, fitted to the settled samples before the
+    first excitation: a constant (the bias point) and the running speed's harmonics up to Nyquist,
+    by least squares on each probe axis.
+
+    The embedded qualification runs a reference from the same state (:class:`amb_plant.qualify.Reference`);
+    the bench cannot be run twice from one state, but a levitated linear loop at constant speed
+    answers the unbalance with a response periodic at the running speed, so its harmonics, fitted
+    before and predicted at the excitation's samples, are subtracted from V' there: the running
+    speed's harmonics are measured lines as in the embedded run, whatever the speed's ratio to the
+    sample rate. ``residual_V``: the fit's RMS residual (what the model does not explain).
+    """
+
+    def __init__(self, rows: np.ndarray, speed_hz: float, sample_time: float):
+        self.speed_hz = float(speed_hz)
+        self.sample_time = float(sample_time)
+        self.orders = np.arange(1, int(0.5 / (self.sample_time * self.speed_hz) - 1e-9) + 1) \
+            if self.speed_hz > 1.0 else np.zeros(0, int)
+        design = self._design(rows[:, 1])
+        if design.shape[0] < design.shape[1]:
+            raise HilError(f"{rows.shape[0]} settled samples cannot fit the unbalance response "
+                           f"({design.shape[1]} terms)")
+        self.coefficients, *_ = np.linalg.lstsq(design, rows[:, 2:6], rcond=None)
+        self.residual_V = float(np.sqrt(np.mean((rows[:, 2:6] - design @ self.coefficients) ** 2)))
+
+    def _design(self, k):
+        phase = 2 * math.pi * self.speed_hz * self.sample_time * np.outer(np.asarray(k, float), self.orders)
+        return np.hstack([np.ones((len(k), 1)), np.cos(phase), np.sin(phase)])
+
+    def __call__(self, k) -> np.ndarray:
+        """V'_u (len(k) x 4, V) at sample indices k."""
+        return self._design(k) @ self.coefficients
+
+
+class _Caught(Exception):
+    """The rotor left the guard or touched a catcher bearing during an excitation."""
+
+
+def run_excitation(client: BenchClient, params, request: dict, ts: float, timeout: float, log):
+    """Send one multisine request and collect its samples: (excitation, k0, truth/loop rows, E rows)."""
     ex = parse_request(request, ts)
     n = ex.length
+    axis = request["channel"]
     t_req = client.last_k() * ts
     ok, reason = client.set_excitation(json.dumps(request))
     if not ok:
@@ -236,10 +274,8 @@ def measure_channel_hil(client: BenchClient, params, axis, options, amplitude, a
             caught = client.find_event("contact", k0 * ts)
             if caught or np.max(r) > guard:
                 client.set_excitation("")
-                why = ("a journal touched a catcher bearing (rotor caught)" if caught else
-                       f"orbit radius passed {GUARD_FRACTION:g} x clearance ({guard * 1e6:.0f} um)")
-                return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude,
-                                     stable=False, reason=f"unstable during the {axis} measurement: {why}")
+                raise _Caught("a journal touched a catcher bearing (rotor caught)" if caught else
+                              f"orbit radius passed {GUARD_FRACTION:g} x clearance ({guard * 1e6:.0f} um)")
         if rows.shape[0] >= n and client.excitation_rows(k0).shape[0] >= n:
             break
         if time.monotonic() > deadline:
@@ -252,12 +288,71 @@ def measure_channel_hil(client: BenchClient, params, axis, options, amplitude, a
     exc = client.excitation_rows(k0)[:n]
     if not (np.array_equal(loop[:, 1], k0 + np.arange(n)) and np.array_equal(exc[:, 1], loop[:, 1])):
         raise HilError(f"{axis}: samples missing from truth/loop or truth/excitation between k = {k0} and {k0 + n}")
-    j = ex.axis
-    e = exc[:, 2 + j]
-    seen = loop[:, 2 + j]
-    f, gs, go, rep = estimate_lines(ex, e, seen, options.settle_periods, options.periods)
+    return ex, k0, loop, exc
+
+
+def excite_linear_hil(client, params, request, ts, timeout, log):
+    """:func:`run_excitation`, the amplitude halved and the request sent again while a coil's command
+    reaches the law's current limit (as :func:`amb_plant.qualify.excite_linear`: the clip makes the
+    loop nonlinear). Returns (excitation, k0, loop rows, E rows, amplitude, samples, note)."""
+    limit = params.controller.current_limit
+    first = amplitude = float(request["amplitude"])
+    samples = 0
+    for attempt in range(SATURATION_RETRIES + 1):
+        ex, k0, loop, exc = run_excitation(client, params, {**request, "amplitude": amplitude}, ts, timeout, log)
+        samples += ex.length
+        if float(np.max(np.abs(loop[:, 6:10]))) < limit * (1.0 - 1e-9):
+            return ex, k0, loop, exc, amplitude, samples, saturation_note(first, amplitude, limit, False)
+        if attempt < SATURATION_RETRIES:
+            log(f"{request['channel']}: a coil's command reached the {limit:g} A limit at {amplitude:.4g} V: halving")
+            amplitude *= 0.5
+    return ex, k0, loop, exc, amplitude, samples, saturation_note(first, amplitude, limit, True)
+
+
+def measure_channel_hil(client: BenchClient, params, axis, options, amplitude, unbalance: UnbalanceResponse, ts,
+                        timeout, log) -> ChannelResult:
+    """G_s of one axis over the bench: the grid multisine, then the zoom around its peak, as the
+    embedded :func:`amb_plant.qualify.measure_channel` does, with V'_u subtracted from V'."""
+    speed = unbalance.speed_hz
+    resolution = options.resolution_hz
+    if speed > 1.0:
+        resolution = speed / max(1, round(speed / resolution))
+    request = {"signal": "multisine", "point": "probe", "channel": axis, "amplitude": amplitude,
+               "f_min_hz": options.f_min_hz, "f_max_hz": options.f_max_hz, "resolution_hz": resolution,
+               "periods": options.settle_periods + options.periods}
+    j = AXES.index(axis)
+
+    def lines(ex, k0, loop, exc, settle, periods, bins, lines_hz):
+        seen = loop[:, 2 + j] - unbalance(loop[:, 1])[:, j]
+        return line_response(ex.period, bins, lines_hz, exc[:, 2 + j], seen, settle, periods)
+
+    try:
+        ex, k0, loop, exc, used, samples, note = excite_linear_hil(client, params, request, ts, timeout, log)
+    except _Caught as why:
+        return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude,
+                             stable=False, reason=f"unstable during the {axis} measurement: {why}")
+    f, gs, go, rep, _ = lines(ex, k0, loop, exc, options.settle_periods, options.periods, ex.line_bins, ex.lines_hz)
     r, _ = _radius(loop[:, 2:6] - exc[:, 2:6], params)
-    return ChannelResult(axis, f, gs, go, amplitude, max_radius_m=float(np.max(r)), repeatability=rep)
+    res = ChannelResult(axis, f, gs, go, used, max_radius_m=float(np.max(r)), repeatability=rep,
+                        resolution_hz=1.0 / (ex.period * ts), speed_hz=speed, samples=samples, note=note)
+    res.note = "; ".join(x for x in (res.note, repeatability_note(rep)) if x)
+    if options.zoom and f.size >= 3:
+        res.zoom_center_hz, n, bins = zoom_plan(f, gs, res.resolution_hz, ts)
+        df = 1.0 / (n * ts)
+        zoom = {**request, "amplitude": used, "f_min_hz": (bins[0] - 0.5) * df, "f_max_hz": (bins[-1] + 0.5) * df,
+                "resolution_hz": df, "periods": max(1, options.settle_periods) + 1}
+        try:
+            zx, zk0, zloop, zexc, _, zsamples, znote = excite_linear_hil(client, params, zoom, ts, timeout, log)
+        except _Caught as why:
+            res.stable = False
+            res.reason = f"unstable during the {axis} zoom around {res.zoom_center_hz:g} Hz: {why}"
+            return res
+        res.zoom_f_hz, res.zoom_g_s, res.zoom_g_o, _, _ = lines(zx, zk0, zloop, zexc, max(1, options.settle_periods),
+                                                               1, zx.line_bins, zx.lines_hz)
+        res.samples += zsamples
+        if znote:
+            res.note = "; ".join(x for x in (res.note, f"zoom: {znote}") if x)
+    return res
 
 
 def bench_parameters(client: BenchClient):
@@ -373,15 +468,21 @@ def hil_qualify(params=None, options: QualifyOptions | None = None, client: Benc
         if note:
             result.notes.append(note)
             log(note)
-        avoid = speed_hz
+        settled_rows = client.loop_rows(k_settled)
+        unbalance = UnbalanceResponse(settled_rows, speed_hz, ts)
+        log(f"unbalance response fitted on {settled_rows.shape[0]} settled samples ({unbalance.orders.size} "
+            f"harmonics of {speed_hz:.4f} Hz): residual {unbalance.residual_V * 1e6:.3g} uV RMS")
         for axis in options.channels:
             w0 = time.perf_counter()
-            res = measure_channel_hil(client, params, axis, options, amplitude, avoid, ts, timeout, log)
+            res = measure_channel_hil(client, params, axis, options, amplitude, unbalance, ts, timeout, log)
             res.wall_s = time.perf_counter() - w0
             result.sensitivity[axis] = res
-            result.samples += int(round((options.settle_periods + options.periods) / options.resolution_hz / ts))
-            log(f"{axis}: zone {res.zone}" + (f", peak |G_s| = {res.peak:.3f} at {res.peak_hz:g} Hz" if res.stable
-                                               else f": {res.reason}"))
+            result.samples += res.samples
+            if res.note:
+                log(f"{axis}: {res.note}")
+            if res.stable and 0 < res.amplitude_V < amplitude:
+                amplitude = res.amplitude_V         # the next axes start where this one stopped saturating
+            log(f"{axis}: {res.describe_peak()}" if res.stable else f"{axis}: zone D: {res.reason}")
             if not res.stable:
                 ok, message = client.trigger("restore", timeout)
                 if not ok:

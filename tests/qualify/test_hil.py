@@ -50,7 +50,9 @@ def _set_excitation(observer, text):
 def test_the_hil_measurement_through_controller_node_gives_the_embedded_result(params, domain, observer,
                                                                                 start_bench, tmp_path):
     """amb-bench qualify (the user's command) against sim_node + controller_node over DDS: G_s on the
-    lines equals the analytic loop within 0.5 dB / 5 deg and the embedded measurement of the same
+    lines -- every 50 Hz, the running speed's harmonics included (200 Hz, 400 Hz, ...: the unbalance
+    response fitted before the excitation is subtracted; without it the 200 Hz line is 22 dB off) --
+    equals the analytic loop within 0.5 dB / 5 deg and the embedded measurement of the same
     request within 0.1 % (lockstep holds the command of sample k from t_k, as the embedded loop
     does; what differs is the start sample of the excitation, i.e. the unbalance phase, which a
     linear loop does not see). A bad excitation request is refused with its one-line reason first,
@@ -74,7 +76,7 @@ def test_the_hil_measurement_through_controller_node_gives_the_embedded_result(p
     resp = hil["response"]["x1"]
     f = np.array(resp["f_hz"])
     g = np.array(resp["gs_abs"]) * np.exp(1j * np.radians(resp["gs_deg"]))
-    assert f[0] == 50.0 and f[-1] == 1950.0 and 200.0 not in f
+    np.testing.assert_allclose(f, np.arange(50.0, 2000.1, 50.0), rtol=1e-12)   # the harmonics of 200 Hz too
     expected = A.sensitivity(params, f)[:, 0]
     assert np.max(np.abs(20 * np.log10(np.abs(g / expected)))) < 0.5
     assert np.max(np.abs(np.degrees(np.angle(g / expected)))) < 5.0
