@@ -79,15 +79,36 @@ class RunData:
         return {n: self.truth[:, i] for i, n in enumerate(self.truth_columns)}
 
     @property
+    def span(self) -> tuple[float, float] | None:
+        """(first, last) sim time (s) of the truth rows; None without truth rows."""
+        if self.truth is None or not self.truth.shape[0]:
+            return None
+        t = self.col("t")
+        return float(t[0]), float(t[-1])
+
+    @property
     def t_cut(self) -> float:
+        """Sim time (s) of the power cut the bag holds: the first ``power_cut`` event within the truth
+        rows' span, else (a bag triggered by a cut) the recorder's t_cut / trigger time; NaN for a
+        recording without a cut (a manual recording of the levitated rotor)."""
+        span = self.span
         for e in self.events:
-            if e.get("kind") == "power_cut":
+            if e.get("kind") == "power_cut" and (span is None or span[0] - 1e-9 <= float(e["t"]) <= span[1] + 1e-9):
                 return float(e["t"])
-        if "t_cut" in self.custom:
-            return float(self.custom["t_cut"])
-        if "trigger_time" in self.custom:
-            return float(self.custom["trigger_time"])
+        if self.custom.get("trigger", "power_cut") == "power_cut":
+            for key in ("t_cut", "trigger_time"):
+                if key in self.custom:
+                    return float(self.custom[key])
         return math.nan
+
+    @property
+    def t_origin(self) -> float:
+        """Time zero of the figures (s): the power cut, or the record's start when there is none."""
+        t = self.t_cut
+        if not math.isnan(t):
+            return t
+        span = self.span
+        return span[0] if span else 0.0
 
     @property
     def catcher(self) -> str:

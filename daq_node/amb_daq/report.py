@@ -78,13 +78,31 @@ def _speed_window(run) -> float:
 def analysis_window(run) -> tuple[float, float, str]:
     """(t_cut, end of the analysis, why it ends there): the first restore or next cut after the
     cut, or the end of the truth record (sim time, s)."""
-    t_cut = run.t_cut
+    t_cut = run.t_origin
     ends = [run.col("t")[-1]] if run.truth is not None and run.truth.shape[0] else []
     if run.speed_t is not None and len(run.speed_t):
         ends.append(run.speed_t[-1])
     record_end = max(ends) if ends else t_cut
+    if math.isnan(run.t_cut):                       # no cut: the whole levitated record
+        return t_cut, record_end, M.END_OF_RECORD
     t_end, reason = M.analysis_end(run.events, t_cut, record_end)
     return t_cut, t_end, reason
+
+
+def levitated_record(run) -> dict:
+    """What a recording without a power cut shows (truth rows): its span, the journal orbit at the
+    left catcher bearing (largest and mean radius, and as a share of the radial clearance), the
+    rotor speed and whether a journal touched a catcher bearing."""
+    rr, rb = _geometry(run)
+    t0, t1 = run.span
+    radius = np.hypot(run.col(f"{CB}_journal_x"), run.col(f"{CB}_journal_y"))
+    touched = {side: bool(np.any(run.col(f"{side}_normal_force") > 0)) for side in ("left", "right")
+               if f"{side}_normal_force" in run.truth_columns}
+    return {"record_s": [t0, t1], "trigger": run.custom.get("trigger", "unknown"),
+            "max_journal_radius_m": float(np.max(radius)), "mean_journal_radius_m": float(np.mean(radius)),
+            "max_journal_radius_fraction_of_clearance": float(np.max(radius) / (rb - rr)),
+            "rotor_speed_hz": float(np.mean(run.col("rotor_speed")) / (2 * math.pi)),
+            "touched_catcher_bearing": touched}
 
 
 def run_metrics(run) -> dict:
@@ -94,7 +112,7 @@ def run_metrics(run) -> dict:
     t_cut = run.t_cut
     out = {"name": run.name, "bag": run.path, "catcher": run.catcher, "t_cut_s": t_cut}
     if math.isnan(t_cut):
-        out.update(sim={}, daq={}, loop=loop_record(run))
+        out.update(sim={}, daq={}, loop=loop_record(run), levitated=levitated_record(run))
         return out
     _, t_end, reason = analysis_window(run)
     out.update(analysis_end_s=t_end, analysis_end_reason=reason)
@@ -147,7 +165,15 @@ def _plt():
 
 
 def _rel(run, t):
-    return np.asarray(t) - run.t_cut
+    return np.asarray(t) - run.t_origin
+
+
+def _time_label(runs) -> str:
+    if all(math.isnan(r.t_cut) for r in runs):
+        return "time from the record's start (s; no power cut)"
+    if any(math.isnan(r.t_cut) for r in runs):
+        return "time after power cut (s; a run without a cut: from its record's start)"
+    return "time after power cut (s)"
 
 
 def _mark_end(ax, run):
@@ -169,13 +195,14 @@ def fig_orbit(runs, out: Path):
         ax.plot(c_um * np.cos(th), c_um * np.sin(th), "k--", lw=1, label=f"clearance {c_um:.0f} um")
         t_cut, t_end, _ = analysis_window(run)
         tr = _rel(run, run.col("t"))
-        m = (tr >= 0) & (tr <= min(0.2, t_end - t_cut))
+        window = t_end - t_cut if math.isnan(run.t_cut) else min(0.2, t_end - t_cut)
+        m = (tr >= 0) & (tr <= window)
         ax.plot(run.col(f"{CB}_journal_x")[m] * 1e6, run.col(f"{CB}_journal_y")[m] * 1e6, lw=0.6,
                 label="journal (truth)")
         ext = _cb_extrapolation(run)
         if ext is not None:
             te = _rel(run, ext[0])
-            me = (te >= 0) & (te <= min(0.2, t_end - t_cut))
+            me = (te >= 0) & (te <= window)
             ax.plot(ext[1][me] * 1e6, ext[2][me] * 1e6, lw=0.4, alpha=0.7, label="from probes (DAQ)")
         ax.set_aspect("equal")
         lim = 1.25 * c_um
@@ -183,7 +210,10 @@ def fig_orbit(runs, out: Path):
         ax.set_ylim(-lim, lim)
         ax.set_xlabel("x (um)")
         ax.set_ylabel("y (um)")
-        ax.set_title(f"{run.catcher.upper()}: journal orbit, {CB} CB, 0-{min(0.2, t_end - t_cut):.3g} s")
+        if math.isnan(run.t_cut):
+            ax.set_title(f"{run.catcher.upper()}: levitated journal orbit (no power cut), {CB} CB, whole record")
+        else:
+            ax.set_title(f"{run.catcher.upper()}: journal orbit, {CB} CB, 0-{min(0.2, t_end - t_cut):.3g} s")
         ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
@@ -199,7 +229,7 @@ def _overlay(runs, out: Path, series, ylabel, title, t_end=None, scale=1.0):
             m = tr >= -0.005 if t_end is None else (tr >= -0.005) & (tr <= t_end)
             ax.plot(tr[m], np.asarray(y)[m] * scale, style, lw=0.9, label=f"{run.catcher.upper()} {label}")
         _mark_end(ax, run)
-    ax.set_xlabel("time after power cut (s)")
+    ax.set_xlabel(_time_label(runs))
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
@@ -233,7 +263,7 @@ def fig_speeds(runs, out):
                 i = run.speed_names.index(name)
                 ax.plot(ts[ms], run.speed[ms, i], ".", ms=1.5, label=f"{lab} (stripe sensor)")
         _mark_end(ax, run)
-        ax.set_xlabel("time after power cut (s)")
+        ax.set_xlabel(_time_label(runs))
         ax.set_ylabel("speed (rad/s)")
         ax.set_title(f"{run.catcher.upper()}: speeds, {CB} CB")
         ax.grid(alpha=0.3)
@@ -306,6 +336,8 @@ def _fmt(key, v, reason=None):
 
 
 def _cell(result, src, key):
+    if "levitated" in result:
+        return "n/a (no power cut)"
     part = result.get(src) or {}
     return _fmt(key, part.get(key), (part.get("not_covered") or {}).get(key))
 
@@ -328,6 +360,18 @@ def summary_markdown(results, pair) -> str:
         held = (f"; control loop: {loop['samples']} samples k {loop['k_first']}..{loop['k_last']}"
                 f"{'' if loop['complete'] else ' (INCOMPLETE: rows do not cover the whole window)'}"
                 f"{'' if loop['contiguous'] else ' (GAPS)'}") if loop.get("samples") else ""
+        lev = r.get("levitated")
+        if lev:
+            touched = [side for side, yes in lev["touched_catcher_bearing"].items() if yes]
+            lines.append(f"- **{r['name']}** ({r['catcher'].upper()}), bag `{r['bag']}`: NO POWER CUT in this "
+                         f"recording (trigger: {lev['trigger']}; t = {lev['record_s'][0]:.4f} .. "
+                         f"{lev['record_s'][1]:.4f} s, sim time): the levitated rotor at "
+                         f"{lev['rotor_speed_hz']:.4g} Hz, journal orbit at the {CB} CB up to "
+                         f"{lev['max_journal_radius_m'] * 1e6:.1f} um "
+                         f"({lev['max_journal_radius_fraction_of_clearance']:.3f} x clearance), "
+                         + (f"touching the {' and '.join(touched)} catcher bearing" if touched
+                            else "no catcher-bearing contact") + f"; no drop metrics{held}")
+            continue
         lines.append(f"- **{r['name']}** ({r['catcher'].upper()}), bag `{r['bag']}`, power cut at "
                      f"t = {r['t_cut_s']:.4f} s (sim time); {_record_text(r)}{held}")
     lines += ["", "Metrics of the left catcher bearing, times after the power cut, over the analysed record "
@@ -436,6 +480,9 @@ def main(argv=None) -> int:
     except (OSError, ValueError, KeyError, AnyReaderError) as exc:
         print(f"amb-analyze: {exc}", file=sys.stderr)
         return 1
+    for r in s["runs"]:
+        if "levitated" in r:
+            print(f"amb-analyze: {r['bag']}: no power cut in this recording: levitated figures, no drop metrics")
     print(f"amb-analyze: report in {s['out']} (summary.md, summary.json, {len(FIGURES)} figures)")
     return 0
 
