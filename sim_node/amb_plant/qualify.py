@@ -44,7 +44,10 @@ c_min the catcher bearings' radial clearance (the smallest clearance of the roto
 resting on both catcher bearings, power off; power on with the law pre-loaded (as ``restore``
 does): time to lift off (both journals free from then on) and to settle (probe-plane radius within
 0.1 c_min of its final value from then on), or "did not lift off" with the reason. Restore: the
-levitated rotor at running speed, power cut for ``restore_after_s``, then restored.
+levitated rotor at running speed, power cut; it falls onto the catcher bearings and rubs for
+``rub_s`` (0.03 s) from its first contact, then the power comes back (a rubbing rotor, not one
+caught in mid-air; its state at power-on is reported). Repeated from ``restore_phases`` (3) cut
+instants spread over one revolution; the reported restore is the worst of them.
 """
 from __future__ import annotations
 
@@ -79,6 +82,8 @@ ZOOM_LINES = 5
 #: largest accepted change of a line from one measured period to the next (relative; 7e-3 = 0.4 deg):
 #: above it the lines are still settling (the slow integrator mode, tau ~ 0.18 s) and a note says so
 REPEATABILITY_LIMIT = math.radians(0.4)
+#: restore test: the longest wait (s) for the falling rotor's first catcher-bearing contact
+MAX_FALL_S = 0.1
 #: halvings of the excitation's amplitude tried while a coil's command reaches the current limit
 SATURATION_RETRIES = 4
 
@@ -132,7 +137,8 @@ class QualifyOptions:
     rest_s: float = 0.01                      # power off on the catcher bearings before lift-off
     liftoff_s: float = 0.08
     restore: bool = True
-    restore_after_s: float = 0.01
+    rub_s: float = 0.03                       # restore: the rotor rubs this long from its first contact
+    restore_phases: int = 3                   # restore: cut instants spread over one revolution
     restore_s: float = 0.08
     compare_magnet: bool = True               # lift-off and restore with NONLINEAR_VARIANT too
     zoom: bool = True                         # refine the peak with a zoomed multisine (module docstring)
@@ -168,7 +174,10 @@ class QualifyOptions:
             if axis not in AXES:
                 raise ExcitationError(f"excitation: entry 'channels' = {axis!r} is not accepted: choose from "
                                       f"x1, y1, x2, y2")
-        for name in ("levitate_s", "orbit_s", "rest_s", "liftoff_s", "restore_after_s", "restore_s"):
+        if not (isinstance(self.restore_phases, int) and 1 <= self.restore_phases <= 12):
+            raise ExcitationError(f"qualify: option restore_phases = {self.restore_phases!r} is out of range: "
+                                  f"accepted 1..12")
+        for name in ("levitate_s", "orbit_s", "rest_s", "liftoff_s", "rub_s", "restore_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 10.0):
                 raise ExcitationError(f"qualify: option {name} = {v!r} is out of range: accepted [0, 10] s")
@@ -290,12 +299,24 @@ class Transient:
     t_settle_s: float | None
     reason: str = ""
     note: str = ""
+    at_power_on: dict = field(default_factory=dict)   # restore: the rotor's state when the power came back
+    phases: list = field(default_factory=list)        # restore: every cut phase's result (as_json of each)
 
     def as_json(self) -> dict:
-        return {"model": self.model, "lifted_off": bool(self.lifted), "t_liftoff_s": self.t_liftoff_s,
-                "t_settle_s": self.t_settle_s, "reason": self.reason, "note": self.note,
-                "final_radius_m": float(self.radius_m[-1]) if self.radius_m.size else None,
-                "peak_current_A": float(np.max(self.current_A)) if self.current_A.size else None}
+        out = {"model": self.model, "lifted_off": bool(self.lifted), "t_liftoff_s": self.t_liftoff_s,
+               "t_settle_s": self.t_settle_s, "reason": self.reason, "note": self.note,
+               "final_radius_m": float(self.radius_m[-1]) if self.radius_m.size else None,
+               "peak_current_A": float(np.max(self.current_A)) if self.current_A.size else None}
+        if self.at_power_on:
+            out["at_power_on"] = dict(self.at_power_on)
+        if self.phases:
+            out["phases"] = list(self.phases)
+        return out
+
+    @property
+    def severity(self) -> tuple:
+        """Order of the worse result: not lifted off first, then the longer settling."""
+        return (not self.lifted, self.t_settle_s if self.t_settle_s is not None else math.inf)
 
 
 @dataclass
@@ -684,17 +705,65 @@ def liftoff_test(params, design, options: QualifyOptions, model="linear", progre
 
 
 def restore_test(plant, ctrl, params, options: QualifyOptions, model="linear", progress=None) -> Transient:
-    """From a levitated state at speed: power cut for ``restore_after_s``, then restored."""
-    ctrl.relay.request_cut(immediate=True)
+    """From a levitated state at speed: power cut, the rotor falls onto the catcher bearings and rubs
+    for ``rub_s`` from its first contact (so the power comes back to a rubbing rotor, not one in
+    mid-air), then power on. Repeated from ``restore_phases`` cut instants spread over one
+    revolution (the unbalance phase decides how the rotor bounces); returns the worst (not lifted
+    off, else the longest settling), with every phase's result in ``phases`` and the state at
+    power-on in ``at_power_on``."""
     ts = ctrl.sample_time
-    n_off = int(round(options.restore_after_s / ts))
+    omega = params.rotor.spin_speed
+    rev = max(1, int(round(2 * math.pi / omega / ts))) if omega > 0 else 1
+    results = []
+    for i in range(options.restore_phases):
+        p, c = _snapshot(plant, ctrl)
+        run_loop(p, c, (i * rev) // options.restore_phases)
+        results.append(_restore_after_rub(p, c, params, options, model, progress))
+    worst = max(results, key=lambda tr: tr.severity)
+    worst.phases = [dict(tr.as_json(), phase_of_revolution=i / options.restore_phases)
+                    for i, tr in enumerate(results)]
+    return worst
+
+
+def _restore_after_rub(plant, ctrl, params, options, model, progress=None) -> Transient:
+    """One restore: cut now, wait for the first catcher-bearing contact (at most MAX_FALL_S), rub
+    for ``rub_s``, power on and follow for ``restore_s``."""
+    ts = ctrl.sample_time
+    ctrl.relay.request_cut(immediate=True)
     k0 = int(round(plant.t / ts))
-    for j in range(n_off + 1):
+    n_fall = int(round(MAX_FALL_S / ts))
+    n_rub = int(round(options.rub_s / ts))
+    first = None
+    contact = []
+    j = 0
+    while True:
         ctrl.step(plant)
         plant.advance((k0 + j + 1) * ts)
+        touching = (plant.mode[0] != 0, plant.mode[1] != 0)
+        if first is None and any(touching):
+            first = j
+        if first is not None:
+            contact.append(touching)
+        j += 1
         if progress is not None and j % 2000 == 0:
-            progress(2000 if j else 0)
-    return _transient(plant, ctrl, params, options.restore_s, "restore", model, progress)
+            progress(2000)
+        if (first is not None and j - first >= n_rub) or (first is None and j >= n_fall):
+            break
+    c_min = params.radial_clearance
+    state = {"power_off_s": j * ts, "first_contact_s": None if first is None else first * ts,
+             "rub_s": 0.0 if first is None else (j - first) * ts,
+             "contact_share_while_rubbing": float(np.mean(np.any(contact, axis=1))) if contact else 0.0,
+             "touching_at_power_on": {"left": bool(plant.mode[0] != 0), "right": bool(plant.mode[1] != 0)},
+             "rotor_speed_hz": float(plant.y[L.SPIN_SPEED]) / (2 * math.pi),
+             "journal_radius_fraction_of_clearance": max(
+                 math.hypot(*plant.journal_position(z)) for z in (-params.rotor.cb_offset, params.rotor.cb_offset))
+             / c_min}
+    tr = _transient(plant, ctrl, params, options.restore_s, "restore", model, progress)
+    tr.at_power_on = state
+    if first is None:
+        tr.note = "; ".join(x for x in (tr.note, f"the rotor did not reach a catcher bearing within "
+                                                 f"{MAX_FALL_S:g} s of the cut: restored in flight") if x)
+    return tr
 
 
 # ---- the whole qualification ------------------------------------------------------------------
@@ -706,7 +775,8 @@ def total_samples(options: QualifyOptions, sample_time: float) -> int:
     if options.liftoff:
         total += models * (options.rest_s + options.liftoff_s + options.levitate_s * 0)
     if options.restore:
-        total += models * (options.restore_after_s + options.restore_s + options.levitate_s)
+        per_phase = 0.01 + options.rub_s + options.restore_s + 1.0 / 400      # fall, rub, follow, phase offset
+        total += models * (options.restore_phases * per_phase + options.levitate_s)
     return int(total / sample_time)
 
 
@@ -851,6 +921,10 @@ def qualify(params, design=None, options: QualifyOptions | None = None, progress
 
 def _transient_line(tr: Transient) -> str:
     what = "lift-off from rest" if tr.kind == "liftoff" else "restore at speed"
+    if tr.at_power_on:
+        st = tr.at_power_on
+        what += (f" after {st['rub_s'] * 1e3:.0f} ms of rubbing (contact {100 * st['contact_share_while_rubbing']:.0f} "
+                 f"% of it; worst of {max(1, len(tr.phases))} cut phases)")
     if tr.lifted:
         return (f"{what} ({tr.model} magnet): off the catcher bearings after {tr.t_liftoff_s * 1e3:.2f} ms, "
                 f"settled after {tr.t_settle_s * 1e3:.2f} ms")

@@ -181,8 +181,9 @@ def markdown(results, labels) -> str:
                      f"{_fmt(r.orbit.get('fraction_of_clearance'))} | {r.orbit.get('zone')} |")
     lines += ["", "![orbit](orbit.png)", "", "## Lift-off from rest and restore at speed", "",
               "Lift-off: rotor at rest on both catcher bearings, power off, then on with the law pre-loaded; "
-              "restore: power cut for "
-              f"{o.restore_after_s * 1e3:g} ms at speed, then on. Lift-off time: both journals free from then on; "
+              "restore: power cut at speed; the rotor falls onto the catcher bearings and rubs for "
+              f"{o.rub_s * 1e3:g} ms from its first contact, then the power comes back (worst of "
+              f"{o.restore_phases} cut phases over a revolution; state at power-on in the JSON). Lift-off time: both journals free from then on; "
               f"settled: probe-plane radius within 0.1 c_min of its final value from then on. Magnets: linear = "
               f"eq. 2 (the paper); nonlinear = the differential pair with flux saturation and a voltage-limited "
               f"amplifier (amb_plant.qualify.NONLINEAR_VARIANT, unless paper.yaml already sets them).", "",

@@ -23,7 +23,9 @@ the orbit (the per-revolution mean at each probe axis) steady within :data:`SETT
 of the clearance over :data:`SETTLED_REVOLUTIONS` revolutions and within
 :data:`SETTLED_CENTRE_FRACTION` of the centre (the integrator has taken the weight again).
 The restore test uses ``/amb/fail``
-and ``/amb/restore``: power cut at the lowest orbit point, restored ``restore_after_s`` later.
+and ``/amb/restore``: power cut (at the lowest orbit point, controller_node's rule: one cut phase),
+restored once the rotor has rubbed ``rub_s`` from its first catcher-bearing contact (as amb-qualify
+does), its state at power-on reported from the plant's contact events.
 A lift-off from rest needs a rotor that does not spin, which the graph cannot make: not done here.
 """
 from __future__ import annotations
@@ -51,7 +53,7 @@ from std_srvs.srv import Trigger
 from amb_params import ParameterError, load_parameters
 from amb_ros.rosparams import StartupError, load_physics
 from amb_plant.excitation import AXES, ExcitationError, check_amplitude, parse_request
-from amb_plant.qualify import (GUARD_FRACTION, SATURATION_RETRIES, ChannelResult, QualifyOptions, QualifyResult,
+from amb_plant.qualify import (GUARD_FRACTION, MAX_FALL_S, SATURATION_RETRIES, ChannelResult, QualifyOptions, QualifyResult,
                                analyse_transient, line_response, orbit_zone, repeatability_note, saturation_note,
                                zoom_plan)
 from amb_ros import lockstep
@@ -502,7 +504,9 @@ def _restore_hil(client, params, options, ts, timeout, log):
     if not ok:
         raise HilError(f"fail refused: {message}")
     t_cut = float(message.split("t=")[1].split()[0])
-    k_on = int(round((t_cut + options.restore_after_s) / ts))
+    touched = _wait_for_contact(client, t_cut, ts, timeout)
+    t_contact = t_cut + MAX_FALL_S if touched is None else float(touched["t"])
+    k_on = int(math.ceil((t_contact + (0.0 if touched is None else options.rub_s)) / ts))
     client.wait(lambda: client.last_k() >= k_on, timeout, "the restore instant")
     ok, message = client.trigger("restore", timeout)
     log(f"restore: {message}")
@@ -529,8 +533,49 @@ def _restore_hil(client, params, options, ts, timeout, log):
             state[ev[i]["cb"]] = ev[i]["kind"] == "contact"
             i += 1
         contact[j] = state["left"] + state["right"]
-    return analyse_transient("restore", params.amb.force_model, t, radius, current, contact, params.radial_clearance,
-                             params.controller.current_limit, ts)
+    tr = analyse_transient("restore", params.amb.force_model, t, radius, current, contact, params.radial_clearance,
+                           params.controller.current_limit, ts)
+    tr.at_power_on = _state_at_power_on(events, t_cut, None if touched is None else t_contact, t_on,
+                                        client.speed(t_on - 0.005, t_on))
+    if touched is None:
+        tr.note = "; ".join(x for x in (tr.note, f"the rotor did not reach a catcher bearing within {MAX_FALL_S:g} s "
+                                                 f"of the cut: restored in flight") if x)
+    return tr
+
+
+def _wait_for_contact(client, t_cut, ts, timeout):
+    """The first contact event after the cut, or None when the rotor has not touched within MAX_FALL_S."""
+    k_give_up = int(math.ceil((t_cut + MAX_FALL_S) / ts))
+
+    def seen():
+        e = client.find_event("contact", t_cut)
+        if e is not None:
+            return e
+        return False if client.last_k() < k_give_up else "none"
+    got = client.wait(seen, timeout, "the falling rotor's first catcher-bearing contact")
+    return None if got == "none" else got
+
+
+def _state_at_power_on(events, t_cut, t_contact, t_on, speeds) -> dict:
+    """The rotor's state when the power came back, from the plant's contact events (as the
+    embedded restore reports it, :func:`amb_plant.qualify.restore_test`)."""
+    state = {"left": False, "right": False}
+    touching_s, last = 0.0, t_contact
+    for e in events:
+        if e["t"] > t_on:
+            break
+        if t_contact is not None and e["t"] >= t_contact and last is not None:
+            if state["left"] or state["right"]:
+                touching_s += e["t"] - last
+            last = e["t"]
+        state[e["cb"]] = e["kind"] == "contact"
+    if t_contact is not None and (state["left"] or state["right"]):
+        touching_s += t_on - last
+    rub = 0.0 if t_contact is None else t_on - t_contact
+    return {"power_off_s": t_on - t_cut, "first_contact_s": None if t_contact is None else t_contact - t_cut,
+            "rub_s": rub, "contact_share_while_rubbing": touching_s / rub if rub > 0 else 0.0,
+            "touching_at_power_on": dict(state),
+            "rotor_speed_hz": float(np.mean(speeds)) / (2 * math.pi) if speeds.size else None}
 
 
 # ---- amb-bench qualify ----------------------------------------------------------------------------

@@ -69,7 +69,7 @@ def test_the_hil_measurement_through_controller_node_gives_the_embedded_result(p
     out = tmp_path / "hil.json"
     env = {**os.environ, **domain.env()}
     run = subprocess.run([sys.executable, "-m", "sim_node.bringup", "qualify", *FEW, "--json", str(out),
-                          "--no-restore", "--timeout", "600"], env=env, capture_output=True, text=True, timeout=900)
+                          "--timeout", "600"], env=env, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     hil = json.loads(out.read_text())
     assert b.check() is None, "the bench kept running"
@@ -88,6 +88,15 @@ def test_the_hil_measurement_through_controller_node_gives_the_embedded_result(p
     np.testing.assert_allclose(g[2:], emb.g_s[2:], rtol=1e-3)
     assert hil["sensitivity"]["x1"]["zone"] == emb.zone == "A"
     assert hil["sensitivity"]["x1"]["peak"] == pytest.approx(emb.peak, rel=1e-3)
+    # the restore over the bench: the power comes back once the rotor has rubbed rub_s (0.03 s) from its
+    # first contact, as the embedded restore does (not 10 ms after the cut with the rotor in flight);
+    # the service round trip may add a few ms of sim time, never less
+    restore = hil["restore"]["linear"]
+    st = restore["at_power_on"]
+    assert st["first_contact_s"] is not None and st["first_contact_s"] < 0.02, st
+    assert 0.03 - 1e-5 <= st["rub_s"] < 0.08, st
+    assert 0.0 < st["contact_share_while_rubbing"] <= 1.0, st
+    assert restore["lifted_off"], restore
 
 
 def test_controller_node_runs_a_file_law_and_refuses_pid_gains_for_it(params, observer, start_bench, tmp_path):
