@@ -37,6 +37,8 @@ from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Message, 
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 from mcap.stream_reader import get_chunk_data_stream
 
+from amb_params import cli_types
+
 from .bagcheck import MAGIC, repairable_reason
 from .bagcheck import mcap_file as _mcap_file
 from .bagcheck import mcap_is_complete as _is_complete
@@ -328,7 +330,7 @@ def _metadata_from_complete(bag_dir: Path, path: Path) -> RepairReport:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="amb-bag-repair",
+    ap = cli_types.ArgumentParser(prog="amb-bag-repair",
                                  description="Rebuild the MCAP summary and metadata.yaml of a bag whose "
                                              "recorder was killed (keeps all complete chunks).")
     ap.add_argument("bags", nargs="+", help="bag directories (bags/<run>)")

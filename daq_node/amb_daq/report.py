@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.highlevel import AnyReaderError
 
-from amb_params import load_parameters
+from amb_params import cli_types, load_parameters
 from amb_params.paths import unwritable
 
 from . import metrics as M
@@ -465,7 +465,7 @@ def analyze(bags, out=None, progress=print) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="amb-analyze", description=__doc__.split("\n\n")[0])
+    ap = cli_types.ArgumentParser(prog="amb-analyze", description=__doc__.split("\n\n")[0])
     ap.add_argument("bag", help="bag directory bags/<run>")
     ap.add_argument("--compare", help="second bag (e.g. the SDCB run beside a DDCB run)")
     ap.add_argument("--out", help="output directory (default <bag>/report)")

@@ -19,7 +19,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from amb_params import ParameterError, load_parameters
+from amb_params import ParameterError, cli_types, load_parameters
 from amb_params.paths import unwritable
 
 from .campaign.ensemble import ensemble_statistics, run_ensemble
@@ -75,7 +75,7 @@ def _json_default(o):
 
 
 def build_parser():
-    ap = argparse.ArgumentParser(prog="amb-drop", description=__doc__.split("\n\n")[0],
+    ap = cli_types.ArgumentParser(prog="amb-drop", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cb", choices=("ddcb", "sdcb"), default="ddcb", help="catcher bearing type")
     ap.add_argument("--after-drop", type=float, default=0.5, metavar="SECONDS",

@@ -22,7 +22,7 @@ import yaml
 from tqdm import tqdm
 
 from amb_control.lti import ControllerFileError, load_controller_file
-from amb_params import ParameterError, load_parameters
+from amb_params import ParameterError, cli_types, load_parameters
 
 from .cli import _progress_bar
 from .excitation import AXES, ExcitationError
@@ -60,7 +60,7 @@ def writable(option: str, path: str, is_dir: bool) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="amb-qualify", description=__doc__.split("\n\n")[0])
+    ap = cli_types.ArgumentParser(prog="amb-qualify", description=__doc__.split("\n\n")[0])
     ap.add_argument("--params", help="physics parameters YAML (default: amb_params/paper.yaml)")
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="paper.yaml override, e.g. controller.Kp=3")
     ap.add_argument("--controller", metavar="FILE", help="controller file (transfer_function / state_space); "

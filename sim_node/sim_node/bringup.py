@@ -39,6 +39,8 @@ from pathlib import Path
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 
+from amb_params import cli_types
+from amb_params.cli_types import integer, real
 from amb_params.paths import unwritable
 
 from .graph_client import Client, RecorderWatch, recorder_verdict, refuse_if_bench_running, wait_for_recorder
@@ -311,40 +313,6 @@ def _port(text: str) -> int:
 
 #: sim_node's seed range (an int32 ROS parameter)
 SEED_RANGE = (0, 2**31 - 1)
-
-
-def _seconds(text: str) -> float:
-    """A wall-clock wait (--timeout, --wait): a finite number of seconds > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"{text!r} is refused: accepted a number of wall seconds in (0, inf)")
-    return value
-
-
-def _grace(text: str) -> float:
-    """--stop-grace: a finite number of seconds >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f"{text!r} is refused: accepted a number of wall seconds in [0, inf)")
-    return value
-
-
-def _seed(text: str) -> int:
-    """--seed of the demo: sim_node's seed, an integer in SEED_RANGE."""
-    lo, hi = SEED_RANGE
-    try:
-        value = int(text)
-    except ValueError:
-        value = lo - 1
-    if not lo <= value <= hi:
-        raise argparse.ArgumentTypeError(f"{text!r} is refused: accepted an integer in [{lo}, {hi}]")
-    return value
 
 
 def foxglove_bridge_sets(args, sets: dict) -> list[str]:
@@ -652,12 +620,12 @@ def add_qualify_parser(sub):
     q.add_argument("--periods", type=int, default=2)
     q.add_argument("--settle-periods", type=int, default=1)
     q.add_argument("--no-restore", action="store_true")
-    q.add_argument("--timeout", type=_seconds, default=1800.0, help="wall seconds allowed per step")
+    q.add_argument("--timeout", type=real(0.0, unit="wall seconds"), default=1800.0, help="wall seconds allowed per step")
     return q
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="amb-bench", description=__doc__.split("\n\n")[0])
+    ap = cli_types.ArgumentParser(prog="amb-bench", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     up = sub.add_parser("up", help="start sim_node, controller_node and daq_node; Ctrl-C stops them")
     up.add_argument("--params", help="ROS parameters file (default: sim_node config/bench.yaml)")
@@ -669,14 +637,14 @@ def main(argv=None) -> int:
                          f"(default {FOXGLOVE_PORT})")
     up.add_argument("--foxglove-address", metavar="ADDRESS",
                     help="serve the live view on ADDRESS instead of loopback (opens it to other machines)")
-    up.add_argument("--stop-grace", type=_grace, default=15.0, metavar="SECONDS",
+    up.add_argument("--stop-grace", type=real(0.0, closed=True, unit="wall seconds"), default=15.0, metavar="SECONDS",
                     help="on Ctrl-C, wall seconds each node gets to stop on SIGINT before SIGTERM (then SIGKILL "
                          "5 s later); default 15")
     for name, help_ in (("fail", "cut the AMB power (/amb/fail); with daq_node on the graph, once its "
                                  "pre-trigger window is held"), ("restore", "re-levitate (/amb/restore)")):
         p = sub.add_parser(name, help=help_)
-        p.add_argument("--timeout", type=_seconds, default=120.0, help="wall seconds to wait for the answer")
-        p.add_argument("--wait", type=_seconds, default=30.0, help="wall seconds to wait for the service")
+        p.add_argument("--timeout", type=real(0.0, unit="wall seconds"), default=120.0, help="wall seconds to wait for the answer")
+        p.add_argument("--wait", type=real(0.0, unit="wall seconds"), default=30.0, help="wall seconds to wait for the service")
         if name == "fail":
             p.add_argument("--no-recorder-wait", action="store_true",
                            help="cut without waiting for daq_node's pre-trigger window")
@@ -684,10 +652,10 @@ def main(argv=None) -> int:
                                        "bags, analyse")
     demo.add_argument("--bags", default="bags", help="bag directory (default bags/)")
     demo.add_argument("--after-drop", type=float, default=0.5, help="recorded sim seconds after the cut")
-    demo.add_argument("--seed", type=_seed, default=0, help="sim_node's seed (0-2147483647)")
+    demo.add_argument("--seed", type=integer(*SEED_RANGE), default=0, help="sim_node's seed (0-2147483647)")
     demo.add_argument("--params", help="ROS parameters file (default: sim_node config/bench.yaml)")
     demo.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE")
-    demo.add_argument("--timeout", type=_seconds, default=1800.0, help="wall seconds allowed per step")
+    demo.add_argument("--timeout", type=real(0.0, unit="wall seconds"), default=1800.0, help="wall seconds allowed per step")
     demo.add_argument("--verbose", action="store_true", help="stream the nodes' logs")
     demo.add_argument("--sequential", action="store_true",
                       help="one bench after the other on ROS_DOMAIN_ID (default: side by side, the SDCB bench "

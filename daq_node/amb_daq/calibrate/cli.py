@@ -20,7 +20,8 @@ import signal
 import sys
 from pathlib import Path
 
-from amb_params import ParameterError
+from amb_params import ParameterError, cli_types
+from amb_params.cli_types import integer, real
 from amb_plant.campaign.engine import Engine, EngineError
 from amb_plant.campaign.task import resolve_parameters
 
@@ -39,28 +40,6 @@ class InputError(ValueError):
 
 def _say(text: str) -> None:
     print(f"{PROG}: {text}", file=sys.stderr, flush=True)
-
-
-def _int_at_least(low):
-    def parse(text):
-        try:
-            n = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if n < low:
-            raise argparse.ArgumentTypeError(f"{n} is out of range: accepted >= {low}")
-        return n
-    return parse
-
-
-def _positive_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0 or not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{text} is out of range: accepted > 0")
-    return v
 
 
 def parse_fit(text: str) -> FitKey:
@@ -109,7 +88,7 @@ def check_keys(keys, params_file=None) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+    ap = cli_types.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("source", metavar="SOURCE", help="bag directory recorded by daq_node, or a targets YAML")
     ap.add_argument("--fit", action="append", required=True, metavar="KEY=LO:HI",
@@ -117,21 +96,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     ap.add_argument("--catcher", choices=CATCHERS, default=None,
                     help="catcher of the model's drops (default: the bag's / the targets file's, else ddcb)")
-    ap.add_argument("--seeds", type=_int_at_least(2), default=4, metavar="N",
+    ap.add_argument("--seeds", type=integer(2), default=4, metavar="N",
                     help="seeds 1..N at every point (default 4)")
     where = ap.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_int_at_least(1), default=None, metavar="N",
+    where.add_argument("--workers", type=integer(1), default=None, metavar="N",
                        help="LocalCluster of N single-threaded workers (default: one per core)")
     where.add_argument("--scheduler", default=None, metavar="ADDR", help="a running dask scheduler (tcp://host:port)")
-    ap.add_argument("--connect-timeout", type=_positive_float, default=10.0, metavar="S",
+    ap.add_argument("--connect-timeout", type=real(0.0, unit="seconds"), default=10.0, metavar="S",
                     help="give up on an unreachable scheduler after S seconds (default 10)")
-    ap.add_argument("--points", type=_int_at_least(2), default=8, metavar="N",
+    ap.add_argument("--points", type=integer(2), default=8, metavar="N",
                     help="Sobol design points per round (default 8)")
-    ap.add_argument("--rounds", type=_int_at_least(1), default=2, metavar="N",
+    ap.add_argument("--rounds", type=integer(1), default=2, metavar="N",
                     help="design rounds, each in the previous round's widened interval (default 2)")
-    ap.add_argument("--bootstrap", type=_int_at_least(20), default=200, metavar="N",
+    ap.add_argument("--bootstrap", type=integer(20), default=200, metavar="N",
                     help="bootstrap resamples for the intervals (default 200)")
-    ap.add_argument("--after-drop", type=_positive_float, default=None, metavar="S",
+    ap.add_argument("--after-drop", type=real(0.0, unit="seconds"), default=None, metavar="S",
                     help=f"model drop length after the cut (default: the recording's, else "
                          f"{DEFAULT_AFTER_DROP_S:g} s)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")

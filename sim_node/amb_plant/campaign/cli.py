@@ -26,6 +26,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from amb_params import cli_types
+from amb_params.cli_types import integer, real
 from amb_params.paths import unwritable
 
 from .engine import Engine, EngineError, TaskFailure, scheduler_address_error
@@ -40,39 +42,19 @@ def _say(text: str) -> None:
     print(f"{PROG}: {text}", file=sys.stderr, flush=True)
 
 
-def _positive_int(text):
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"{n} is out of range: accepted >= 1")
-    return n
-
-
-def _positive_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"{v:g} is out of range: accepted > 0 s")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+    ap = cli_types.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run (or go on with) the drops of a spec")
     run.add_argument("spec", type=Path, help="study spec (YAML)")
     run.add_argument("--out", type=Path, required=True, metavar="DIR", help="results directory")
     where = run.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+    where.add_argument("--workers", type=integer(1), default=None, metavar="N",
                        help="LocalCluster of N single-threaded worker processes (default: one per core)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="use the running dask scheduler at ADDRESS (tcp://host:port) and its workers")
-    run.add_argument("--connect-timeout", type=_positive_float, default=10.0, metavar="S",
+    run.add_argument("--connect-timeout", type=real(0.0, unit="seconds"), default=10.0, metavar="S",
                      help="give up on an unreachable scheduler after S seconds (default 10)")
     run.add_argument("--save-histories", action="store_true",
                      help="also write DIR/histories/<key>.npz per drop (decimated in coast-downs)")
@@ -85,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="report directory (default DIR/report)")
     rep.add_argument("--whirl-keys", nargs=2, default=None, metavar=("X", "Y"),
                      help="the two grid keys of the whirl map (default: the first two)")
-    rep.add_argument("--bootstrap", type=_positive_int, default=2000, metavar="N",
+    rep.add_argument("--bootstrap", type=integer(1), default=2000, metavar="N",
                      help="bootstrap resamples for the confidence intervals (default 2000)")
     return ap
 
