@@ -26,7 +26,8 @@ costs one check per message):
   session's ``start`` and every cut and restore since (:data:`MILESTONE_KINDS`), so a browser that
   connects late lists the start and every cut however many events came since (the layout's
   event table drops repeats).
-* **latched** (``/daq/recording``, published on change): every message, and the latest again
+* **latched** (``/daq/recording``, the recorder's state, and ``/amb/plant_state``, the plant's
+  power state: both published on change, transient local): every message, and the latest again
   to each new subscriber.
 
 Not carried: the per-sample loop topics ``/amb/sensor_voltage`` and ``/amb/control_current``
@@ -64,6 +65,10 @@ from .session import INPUT_TOPICS, LOOP_SAMPLES, OUTPUT_TOPICS, RosbagsCodec
 STATE, BATCH, EVENT, LATCHED = "state", "batch", "event", "latched"
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 RECORDING_TOPIC = "/daq/recording"
+#: sim_node's latched power state (amb_ros.lockstep.PLANT_STATE_TOPIC / PLANT_STATE_QOS: reliable,
+#: transient local, depth 1; std_msgs/String JSON with the change's ``t``, ``kind`` and ``power``)
+PLANT_STATE_TOPIC = "/amb/plant_state"
+LATCHED_TOPICS = (RECORDING_TOPIC, PLANT_STATE_TOPIC)
 EVENTS_TOPIC = "/amb/events"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: events kept for late subscribers (the depth of the events topic's transient-local history)
@@ -142,11 +147,12 @@ def live_topics() -> dict[str, LiveTopic]:
     table = {}
     sources = [(t, ty, q) for t, (ty, group, q) in INPUT_TOPICS.items() if group != LOOP_SAMPLES]
     sources += [(t, ty, q) for t, (ty, q) in OUTPUT_TOPICS.items()]
-    sources.append((RECORDING_TOPIC, "std_msgs/msg/String", qos_profile(durability="transient_local", depth=1)))
+    sources += [(t, "std_msgs/msg/String", qos_profile(durability="transient_local", depth=1))
+                for t in LATCHED_TOPICS]
     for topic, msgtype, q in sources:
         if topic in (EVENTS_TOPIC, DIAGNOSTICS_TOPIC):
             kind = EVENT
-        elif topic == RECORDING_TOPIC:
+        elif topic in LATCHED_TOPICS:
             kind = LATCHED
         elif msgtype == FLOAT64_MULTIARRAY:
             kind = BATCH
@@ -273,7 +279,7 @@ class LiveView:
         self._topic_of = {ch.id(): topic for topic, ch in self.channels.items()}
         self.set_rates(max_rate_hz, batch_row_stride)
         self.history = {EVENTS_TOPIC: collections.deque(maxlen=EVENT_HISTORY),
-                        RECORDING_TOPIC: collections.deque(maxlen=1)}
+                        **{t: collections.deque(maxlen=1) for t in LATCHED_TOPICS}}
         # the app's time: moved by /clock and the truth rows only, as the recorder's (amb_daq.clock)
         self.bench_time = BenchClock(now_ns=0)
         self.milestones: list[tuple[bytes, int]] = []     # this session's start, cuts and restores
@@ -366,7 +372,7 @@ class LiveView:
     def replay(self, topic) -> list[tuple[bytes, int]]:
         """What a new subscriber of ``topic`` gets: for the events, the session's start, cuts and
         restores older than the kept history, then the last EVENT_HISTORY events; else the kept
-        history (the recorder's latest state)."""
+        history (a latched topic's latest message)."""
         kept = list(self.history.get(topic, ()))
         if topic != EVENTS_TOPIC:
             return kept
@@ -374,7 +380,7 @@ class LiveView:
         return [m for m in self.milestones if m[0] not in recent] + kept
 
     def tick(self):
-        """Send the kept events and recorder state to channels that got a subscriber (adapter timer)."""
+        """Send the kept events and latched states to channels that got a subscriber (adapter timer)."""
         for channel_id in self.listener.take():
             topic = self._topic_of.get(channel_id)
             for raw, t_ns in self.replay(topic):
@@ -391,7 +397,7 @@ class LiveView:
             return None
 
     def _event_time(self, topic, raw) -> int:
-        if topic == EVENTS_TOPIC:
+        if topic in (EVENTS_TOPIC, PLANT_STATE_TOPIC):
             try:
                 return int(round(float(json.loads(self.codec.decode(raw, "std_msgs/msg/String").data)["t"]) * 1e9))
             except (ValueError, KeyError, TypeError):

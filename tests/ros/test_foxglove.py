@@ -32,6 +32,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from websockets.exceptions import InvalidStatus
 
+from amb_daq.live_view import LiveView
 from _graph import STARTUP_S
 from test_launch_file import _evaluate as _evaluate_launch
 from test_launch_file import launch_api  # noqa: F401 - the launch API stand-ins (a fixture)
@@ -244,6 +245,45 @@ def test_a_late_subscriber_gets_the_session_start_and_every_cut():
         finally:
             client.close()
     finally:
+        view.close()
+
+
+def _string_cdr(text: str) -> bytes:
+    """std_msgs/String ``text`` as CDR (rosbags' Jazzy typestore, not the code under test)."""
+    return bytes(TS.serialize_cdr(TS.types["std_msgs/msg/String"](data=text), "std_msgs/msg/String"))
+
+
+def test_plant_state_is_latched_for_each_new_subscriber():
+    """Issue 19, item 12: /amb/plant_state (sim_node's transient-local power state) is a channel of
+    the live view, and each client that subscribes - however late - gets its latest message again
+    (not an older one), logged at the change's sim time ``t``."""
+    states = [{"t": 0.0, "kind": "start", "power": "on"}, {"t": 0.14668, "kind": "power_cut", "power": "off"}]
+    view = LiveView(lambda name: b"", port=free_port())
+    clients = []
+    try:
+        now = TS.types["builtin_interfaces/msg/Time"](sec=0, nanosec=200_000_000)     # the bench at t = 0.2 s
+        view.on_clock(bytes(TS.serialize_cdr(TS.types["rosgraph_msgs/msg/Clock"](clock=now),
+                                             "rosgraph_msgs/msg/Clock")))
+        for state in states:
+            view.on_message("/amb/plant_state", _string_cdr(json.dumps(state)))
+        for _ in range(2):                     # two late joiners, one after the other
+            client = FoxgloveClient(view.port)
+            clients.append(client)
+            client.wait(lambda: any(c["topic"] == "/amb/plant_state" for c in client.channels.values()), 60,
+                        "the plant state channel advertised")
+            channel = next(c for c in client.channels.values() if c["topic"] == "/amb/plant_state")
+            assert (channel["encoding"], channel["schemaName"]) == ("cdr", "std_msgs/msg/String")
+            client.subscribe_all()
+
+            def replayed():
+                view.tick()                    # the adapter's timer: replays to new subscribers
+                return client.count("/amb/plant_state") >= 1
+            client.wait(replayed, 60, "the latest plant state")
+            got = client.decoded("/amb/plant_state")
+            assert [(t, json.loads(m.data)) for t, m in got] == [(146_680_000, states[-1])]
+    finally:
+        for client in clients:
+            client.close()
         view.close()
 
 
