@@ -7,7 +7,7 @@
 // time (um, one point per 0.1 ms at most), and the rotor / inner-race clearance circle of radius
 // `clearance_um` (the layout variables; the bench's value comes from paper.yaml, R_b - R_r,
 // eq. 11 of the paper). Seeking back in a bag starts the trace again.
-import { Input } from "./types";
+import type { Input } from "./types";
 
 type GlobalVariables = { clearance_um: number; orbit_window_ms: number };
 
