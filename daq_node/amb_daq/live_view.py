@@ -40,6 +40,13 @@ Services: ``/amb/fail``, ``/amb/restore``, ``/daq/start_recording``, ``/daq/stop
 (std_srvs/srv/Trigger, CDR), each forwarded by the adapter to the ROS service of that name; a
 failed or unanswered call reaches the app as a service-call failure with the reason.
 
+Parameters (``parameters`` capability): the nodes' ROS parameters, named
+``<node's full name>.<parameter>`` (``/amb/controller_node.kp``, as ros-foxglove-bridge names
+them). The adapter reads and sets them through each node's rcl_interfaces services, so a value is
+checked as ``ros2 param set`` checks it; a refused value keeps the old one, comes back to the app
+with it and the node's reason as an error status, and the node keeps running. A change made
+elsewhere (``ros2 param set``, ``/parameter_events``) reaches the clients that subscribed to it.
+
 Network: the server binds to loopback unless asked for another address on purpose
 (:func:`check_bind_address`), like the bench's DDS traffic.
 """
@@ -52,11 +59,11 @@ import struct
 import threading
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Protocol
 
 import foxglove
 from foxglove import MessageSchema, Schema, Service, ServiceSchema
-from foxglove.websocket import Capability
+from foxglove.websocket import Capability, Parameter, ParameterType, StatusLevel
 
 from .bag import message_definition, qos_profile
 from .clock import BenchClock
@@ -221,10 +228,42 @@ class BatchThinner:
         return self.codec.multiarray(columns, kept), int(round(float(kept[-1, 0]) * 1e9))
 
 
-class _Listener:
-    """Foxglove server callbacks: which channels just got a subscriber (for the replays)."""
+def parameter_name(node: str, name: str) -> str:
+    """The app's name of parameter ``name`` of the node whose full name is ``node``."""
+    return f"{node}.{name}"
 
-    def __init__(self):
+
+def split_parameter_name(full: str) -> tuple[str, str]:
+    """(node's full name, parameter name) of an app's parameter name; ROS node names hold no dot.
+
+    Raises ValueError naming what is accepted.
+    """
+    node, dot, name = full.partition(".")
+    if not (node.startswith("/") and dot and name):
+        raise ValueError(f"parameter {full!r} is not a node parameter: accepted '/<node>.<parameter>', "
+                         f"e.g. '/amb/controller_node.kp'")
+    return node, name
+
+
+def to_foxglove_parameter(name: str, value) -> Parameter:
+    """A parameter for the app from its Python value (floats keep their type: 50.0 is not 50)."""
+    if isinstance(value, (bytes, bytearray)):
+        return Parameter(name, value=bytes(value))          # a byte array (base64 on the wire)
+    if isinstance(value, float):
+        return Parameter(name, value=value, type=ParameterType.Float64)
+    if isinstance(value, (list, tuple)):
+        value = list(value)
+        if value and all(isinstance(v, float) for v in value):
+            return Parameter(name, value=value, type=ParameterType.Float64Array)
+    return Parameter(name, value=value)
+
+
+class _Listener:
+    """Foxglove server callbacks: which channels just got a subscriber (for the replays), and the
+    app's parameter requests (handed to the view)."""
+
+    def __init__(self, view=None):
+        self.view = view
         self.lock = threading.Lock()
         self.new_subscriptions: set[int] = set()
 
@@ -233,6 +272,18 @@ class _Listener:
             self.new_subscriptions.add(channel.id)
 
     def on_unsubscribe(self, client, channel):
+        pass
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        return self.view.get_parameters(list(param_names))
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        return self.view.set_parameters(parameters)
+
+    def on_parameters_subscribe(self, param_names):
+        pass                                   # the server keeps who subscribed to what
+
+    def on_parameters_unsubscribe(self, param_names):
         pass
 
     def take(self) -> set[int]:
@@ -250,17 +301,30 @@ def trigger_service_schema() -> ServiceSchema:
             name=f"{TRIGGER_TYPE}_Response", encoding="ros2msg", data=TRIGGER_RESPONSE_SCHEMA.encode())))
 
 
+class ParameterAccess(Protocol):
+    """The nodes' parameters as the adapter reaches them (names as :func:`parameter_name` makes them,
+    values as Python values: bool, int, float, str, bytes or a list of one of them)."""
+
+    def get(self, names: list[str]) -> list[tuple[str, object]]:
+        """(name, value) of each of ``names`` that exists; of every parameter of every node if empty."""
+
+    def set(self, changes: list[tuple[str, object]]) -> tuple[list[tuple[str, object]], list[str]]:
+        """Set each (name, value) as ``ros2 param set`` does -> ((name, value now) of each, one line
+        per refused change with the node's reason)."""
+
+
 class LiveView:
     """The Foxglove server, one channel per bridged topic, the thinning, the service forwarding.
 
     ``call_service(name) -> bytes`` (from the adapter) calls the ROS service ``name`` and returns
     the CDR of its std_srvs/Trigger response, or raises with the reason (sent to the app).
-    ``clock`` gives wall seconds (monotonic).
+    ``parameters`` (a :class:`ParameterAccess`, from the adapter) serves the nodes' parameters:
+    with it the server has the ``parameters`` capability. ``clock`` gives wall seconds (monotonic).
     """
 
     def __init__(self, call_service: Callable[[str], bytes], address="127.0.0.1", port=DEFAULT_PORT,
                  open_to_network=False, max_rate_hz=50.0, batch_row_stride=10, name="AMB rotor-drop bench",
-                 clock=time.monotonic):
+                 clock=time.monotonic, parameters: ParameterAccess | None = None):
         self.address = check_bind_address(address, open_to_network)
         port = check_port(port)
         if not max_rate_hz > 0:
@@ -269,7 +333,8 @@ class LiveView:
         self.clock = clock
         self.codec = RosbagsCodec()
         self.context = foxglove.Context()
-        self.listener = _Listener()
+        self.listener = _Listener(self)
+        self.parameters = parameters
         self.channels = {}
         for t in self.topics.values():
             text, _hash = message_definition(t.msgtype)
@@ -288,9 +353,12 @@ class LiveView:
         self.dropped = collections.Counter()
         services = [Service(n, schema=trigger_service_schema(), handler=self._service_handler(call_service))
                     for n in SERVICES]
+        capabilities = [Capability.Services, Capability.Time]
+        if parameters is not None:
+            capabilities.append(Capability.Parameters)
         try:
             self.server = foxglove.start_server(
-                name=name, host=self.address, port=port, capabilities=[Capability.Services, Capability.Time],
+                name=name, host=self.address, port=port, capabilities=capabilities,
                 supported_encodings=["cdr"], services=services, context=self.context,
                 server_listener=self.listener)
         except (RuntimeError, OSError) as exc:
@@ -418,6 +486,33 @@ class LiveView:
         self.channels[topic].log(raw, log_time=max(int(t_ns), 0))
         if count:
             self.forwarded[topic] += 1
+
+    # ---- parameters ----------------------------------------------------------------------------
+    def get_parameters(self, names: list[str]) -> list[Parameter]:
+        """The app's getParameters (all of them if ``names`` is empty); runs on a foxglove-sdk thread."""
+        try:
+            values = self.parameters.get(names)
+        except Exception as exc:  # noqa: BLE001 - whatever failed, the app gets the reason
+            self.server.publish_status(f"parameters not read: {exc}", StatusLevel.Error)
+            return []
+        return [to_foxglove_parameter(n, v) for n, v in values]
+
+    def set_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
+        """The app's setParameters: each refused change comes back as an error status with the
+        node's reason, and every named parameter with its value now (the old one if refused)."""
+        changes = [(p.name, p.get_value()) for p in parameters]
+        try:
+            values, refusals = self.parameters.set(changes)
+        except Exception as exc:  # noqa: BLE001 - whatever failed, the app gets the reason
+            values, refusals = [], [f"parameters not set: {exc}"]
+        for reason in refusals:
+            self.server.publish_status(reason, StatusLevel.Error)
+        return [to_foxglove_parameter(n, v) for n, v in values]
+
+    def publish_parameters(self, values: list[tuple[str, object]]):
+        """Parameter values changed elsewhere, to the clients that subscribed to them."""
+        if values:
+            self.server.publish_parameter_values([to_foxglove_parameter(n, v) for n, v in values])
 
     # ---- services ------------------------------------------------------------------------------
     @staticmethod

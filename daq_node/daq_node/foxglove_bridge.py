@@ -16,6 +16,14 @@ same names and answered with their std_srvs/Trigger response. Like ``amb-bench f
 press waits until daq_node (if it is on the graph) holds its pre-trigger window, so the bag of
 the drop is whole.
 
+The app's Parameters panel reads and sets the parameters of every node on the graph (hidden ones
+aside), named ``<node>.<parameter>``: the bridge forwards each request to the node's
+rcl_interfaces ListParameters / GetParameters / SetParameters services (as ``ros2 param`` does), so
+a value is checked by the node itself; a refused one keeps the old value and its reason reaches
+the app as an error status. Changes announced on ``/parameter_events`` go to the app's
+subscribers. A node that does not answer within ``PARAMETER_WAIT_S`` is left out of a read (a
+warning in the log) or named in the status of a set.
+
 Parameters (read-only unless said): ``port`` (8765; 0 = any free port), ``address``
 (127.0.0.1), ``open_to_network`` (false: an address that is not loopback is refused, exit code
 2), ``max_rate_hz`` (50, per topic, settable at run time), ``batch_row_stride`` (10, settable at
@@ -29,16 +37,20 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterEvent, ParameterType,
+                                ParameterValue, SetParametersResult)
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter as RclpyParameter
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
 from amb_daq.live_view import (DEFAULT_PORT, RECORDING_TOPIC, SERVICES, LiveView, LiveViewError, is_loopback,
-                                live_topics)
+                                live_topics, parameter_name, split_parameter_name)
 from daq_node.node import MSG_CLASSES
 from daq_node.process import ParameterSetupError, run
 from amb_ros.lockstep import NotExecuted
@@ -65,6 +77,15 @@ RECORDER_DISCOVERY_S = 6.0
 SERVICE_WAIT_S = 5.0
 #: most messages taken from one subscription per poll (its queue depth is 10, events 100)
 TAKE_LIMIT = 200
+#: wall seconds a parameter request waits for a node's answer (after SERVICE_WAIT_S at most for its
+#: service to be discovered): the app's request waits on a foxglove-sdk thread meanwhile
+PARAMETER_WAIT_S = 5.0
+#: the rcl_interfaces services of a node's parameters, by use
+PARAMETER_SERVICES = {"list": ("list_parameters", ListParameters), "get": ("get_parameters", GetParameters),
+                      "set": ("set_parameters", SetParameters)}
+_ARRAY_TYPES = (ParameterType.PARAMETER_BYTE_ARRAY, ParameterType.PARAMETER_BOOL_ARRAY,
+                ParameterType.PARAMETER_INTEGER_ARRAY, ParameterType.PARAMETER_DOUBLE_ARRAY,
+                ParameterType.PARAMETER_STRING_ARRAY)
 
 
 def _qos(q: dict) -> QoSProfile:
@@ -80,6 +101,139 @@ def _ignore(_msg) -> None:
     pass
 
 
+def python_value(value: ParameterValue):
+    """The Python value of an rcl_interfaces ParameterValue (a byte array as bytes; None if not set)."""
+    v = parameter_value_to_python(value)
+    if value.type == ParameterType.PARAMETER_BYTE_ARRAY:
+        return b"".join(v)
+    return list(v) if value.type in _ARRAY_TYPES else v
+
+
+def ros_value(value, current: ParameterValue | None = None) -> ParameterValue:
+    """The ParameterValue of a value from the app, typed as ``ros2 param set`` types it (2 is an
+    integer, 2.0 a double; a list of numbers with a double in it is a double array); an empty list
+    takes the type of the parameter's current value. Raises TypeError for a value ROS has no type for.
+    """
+    if isinstance(value, (bytes, bytearray)):
+        value = [bytes([b]) for b in value]
+    elif isinstance(value, (list, tuple)):
+        value = list(value)
+        if not value and current is not None and current.type in _ARRAY_TYPES:
+            return ParameterValue(type=current.type)
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if numbers and any(isinstance(v, float) for v in value):
+            value = [float(v) for v in value]
+    return RclpyParameter("value", value=value).get_parameter_value()
+
+
+class NodeParameters:
+    """The nodes' parameters for the live view (amb_daq.live_view.ParameterAccess), through each
+    node's rcl_interfaces services; ``call(client, request, what)`` waits for the answer."""
+
+    def __init__(self, node: Node, call):
+        self.node = node
+        self.call = call
+        self.lock = threading.Lock()
+        self.clients = {}
+
+    def nodes(self) -> list[str]:
+        """Full names of the nodes on the graph that serve their parameters (hidden nodes aside)."""
+        out = set()
+        for name, namespace in self.node.get_node_names_and_namespaces():
+            if name.startswith("_"):
+                continue                                  # hidden: the ros2 CLI's own nodes
+            full = namespace.rstrip("/") + "/" + name
+            try:
+                services = {srv for srv, _types in self.node.get_service_names_and_types_by_node(name, namespace)}
+            except Exception:  # noqa: BLE001 - the node left the graph meanwhile
+                continue
+            if f"{full}/get_parameters" in services:
+                out.add(full)
+        return sorted(out)
+
+    def _client(self, node: str, use: str):
+        with self.lock:
+            if (node, use) not in self.clients:
+                service, srv_type = PARAMETER_SERVICES[use]
+                self.clients[(node, use)] = self.node.create_client(srv_type, f"{node}/{service}")
+            return self.clients[(node, use)]
+
+    def _request(self, node, use, request):
+        return self.call(self._client(node, use), request, f"{node}/{PARAMETER_SERVICES[use][0]}")
+
+    def _current(self, node: str, names: list[str]) -> dict[str, ParameterValue]:
+        response = self._request(node, "get", GetParameters.Request(names=names))
+        return {n: v for n, v in zip(names, response.values) if v.type != ParameterType.PARAMETER_NOT_SET}
+
+    def _values(self, node: str, names: list[str]) -> list[tuple[str, object]]:
+        return [(parameter_name(node, n), python_value(v)) for n, v in self._current(node, names).items()]
+
+    def get(self, names: list[str]) -> list[tuple[str, object]]:
+        out = []
+        if not names:
+            for node in self.nodes():
+                try:
+                    listed = self._request(node, "list", ListParameters.Request(
+                        depth=ListParameters.Request.DEPTH_RECURSIVE)).result.names
+                    out += self._values(node, sorted(listed))
+                except RuntimeError as exc:
+                    self.node.get_logger().warning(f"parameters of {node} not read: {exc}")
+            return out
+        by_node: dict[str, list[str]] = {}
+        for full in names:
+            try:
+                node, name = split_parameter_name(full)
+            except ValueError:
+                continue                                  # not a node parameter: it has no value
+            by_node.setdefault(node, []).append(name)
+        for node, node_names in by_node.items():
+            out += self._values(node, node_names)
+        return out
+
+    def set(self, changes: list[tuple[str, object]]) -> tuple[list[tuple[str, object]], list[str]]:
+        values, refusals = [], []
+        by_node: dict[str, list[tuple[str, object]]] = {}
+        for full, value in changes:
+            try:
+                node, name = split_parameter_name(full)
+            except ValueError as exc:
+                refusals.append(str(exc))
+                continue
+            by_node.setdefault(node, []).append((name, value))
+        on_graph = self.nodes() if by_node else []
+        for node, items in by_node.items():
+            if node not in on_graph:
+                refusals.append(f"{', '.join(parameter_name(node, n) for n, _ in items)}: no node {node} serves "
+                                f"its parameters on the graph; nothing set")
+                continue
+            try:
+                current = self._current(node, [n for n, _ in items])
+                request = SetParameters.Request()
+                for name, value in items:
+                    try:
+                        request.parameters.append(ParameterMsg(name=name, value=ros_value(value, current.get(name))))
+                    except TypeError:
+                        refusals.append(f"{parameter_name(node, name)} = {value!r} is refused: ROS has no parameter "
+                                        f"type for it (accepted a bool, integer, double, string, byte array or a "
+                                        f"list of one of them); the old value is kept")
+                if request.parameters:
+                    response = self._request(node, "set", request)
+                    for p, result in zip(request.parameters, response.results):
+                        if not result.successful:
+                            refusals.append(f"{parameter_name(node, p.name)} = {python_value(p.value)!r} is refused "
+                                            f"by {node}: {result.reason}")
+                values += self._values(node, [n for n, _ in items])
+            except RuntimeError as exc:
+                refusals.append(f"{', '.join(parameter_name(node, n) for n, _ in items)}: not set ({exc})")
+        return values, refusals
+
+    @staticmethod
+    def changed(event: ParameterEvent) -> list[tuple[str, object]]:
+        """(name, value) of the parameters a /parameter_events message declares or changes."""
+        return [(parameter_name(event.node, p.name), python_value(p.value))
+                for p in list(event.new_parameters) + list(event.changed_parameters)]
+
+
 class FoxgloveBridge(Node):
     def __init__(self):
         super().__init__("foxglove_bridge")
@@ -89,10 +243,12 @@ class FoxgloveBridge(Node):
         self.clients_by_name = {name: self.create_client(Trigger, name) for name in SERVICES}
         self.calls_lock = threading.Lock()
         self.started = time.monotonic()
+        self.calls_in_flight = 0            # forwarded service calls waiting for their answer
+        self.node_parameters = NodeParameters(self, self._call)
         try:
             self.view = LiveView(self._call_service, address=p["address"], port=p["port"],
                                  open_to_network=p["open_to_network"], max_rate_hz=p["max_rate_hz"],
-                                 batch_row_stride=p["batch_row_stride"])
+                                 batch_row_stride=p["batch_row_stride"], parameters=self.node_parameters)
         except LiveViewError as exc:
             raise ParameterSetupError(str(exc)) from None
         polled = NotExecuted()
@@ -101,10 +257,11 @@ class FoxgloveBridge(Node):
                        for topic, lt in live_topics().items()]
         self.clock_sub = self.create_subscription(ClockMsg, "/clock", _ignore, QoSProfile(
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True, callback_group=polled)
+        self.parameter_events = self.create_subscription(ParameterEvent, "/parameter_events", _ignore,
+                                                         qos_profile_parameter_events, callback_group=polled)
         self.poll_period_s = p["poll_period_s"]
         integers_as_doubles(self)          # `ros2 param set ... 3` for a double means 3.0
         self.add_on_set_parameters_callback(self._on_set)
-        self.calls_in_flight = 0            # forwarded service calls waiting for their answer
         where = "OPEN to other machines" if not is_loopback(self.view.address) else "loopback only"
         self.get_logger().info(f"Foxglove live view on {self.view.url} ({where}): {len(self.view.channels)} topics, "
                                f"services {', '.join(SERVICES)}; thinned topics at most {p['max_rate_hz']:g} Hz, "
@@ -154,6 +311,13 @@ class FoxgloveBridge(Node):
             latest = taken[0]
         if latest is not None:
             self.view.on_clock(latest)
+        changed = []
+        for _ in range(TAKE_LIMIT):
+            taken = self.parameter_events.handle.take_message(self.parameter_events.msg_type, False)
+            if taken is None:
+                break
+            changed += NodeParameters.changed(taken[0])
+        self.view.publish_parameters(changed)
         self.view.tick()
 
     def _wait_for_recorder(self):
@@ -169,26 +333,30 @@ class FoxgloveBridge(Node):
                 raise RuntimeError(f"daq_node did not hold its pre-trigger window within {self.service_timeout_s:g} s")
             time.sleep(0.05)
 
-    def _call_service(self, name: str) -> bytes:
-        """Call the ROS Trigger service ``name`` (from a foxglove-sdk worker thread) -> CDR response."""
-        client = self.clients_by_name[name]
-        if name == FAIL_SERVICE:
-            self._wait_for_recorder()
+    def _call(self, client, request, name: str, timeout_s: float = PARAMETER_WAIT_S):
+        """The response of a ROS service call (from a foxglove-sdk worker thread; the main loop
+        spins the executor while a call waits). Raises RuntimeError naming the service."""
         if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
             raise RuntimeError(f"service {name} not available (waited {SERVICE_WAIT_S:g} s)")
         done = threading.Event()
         with self.calls_lock:
             self.calls_in_flight += 1
         try:
-            future = client.call_async(Trigger.Request())
+            future = client.call_async(request)
             future.add_done_callback(lambda _f: done.set())
-            if not done.wait(self.service_timeout_s):
+            if not done.wait(timeout_s):
                 future.cancel()
-                raise RuntimeError(f"service {name} did not answer within {self.service_timeout_s:g} s")
+                raise RuntimeError(f"service {name} did not answer within {timeout_s:g} s")
         finally:
             with self.calls_lock:
                 self.calls_in_flight -= 1
-        response = future.result()
+        return future.result()
+
+    def _call_service(self, name: str) -> bytes:
+        """Call the ROS Trigger service ``name`` (from a foxglove-sdk worker thread) -> CDR response."""
+        if name == FAIL_SERVICE:
+            self._wait_for_recorder()
+        response = self._call(self.clients_by_name[name], Trigger.Request(), name, self.service_timeout_s)
         self.get_logger().info(f"{name} called from Foxglove: success={response.success}, {response.message}")
         return serialize_message(response)
 

@@ -29,12 +29,16 @@ import numpy as np
 import psutil
 import pytest
 import websockets.sync.client as ws_client
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from rclpy.parameter import Parameter as RclpyParameter
+from rclpy.parameter import parameter_value_to_python
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from websockets.exceptions import InvalidStatus
 
 from amb_daq.live_view import LiveView
 from _graph import STARTUP_S
+from conftest import assert_alive
 from test_launch_file import _evaluate as _evaluate_launch
 from test_launch_file import launch_api  # noqa: F401 - the launch API stand-ins (a fixture)
 
@@ -150,6 +154,19 @@ class FoxgloveClient:
             return self._reply(call_id).get(timeout=timeout)
         except queue.Empty:
             raise AssertionError(f"no answer to {name} within {timeout:g} s") from None
+
+    def of_op(self, op) -> list[dict]:
+        with self.lock:
+            return list(self.ops.get(op, []))
+
+    def parameters_request(self, op, request_id, **fields) -> dict[str, dict]:
+        """Send getParameters/setParameters with ``request_id`` -> {name: parameter} of the answer."""
+        self.ws.send(json.dumps({"op": op, "id": request_id, **fields}))
+
+        def answer():
+            return next((m for m in self.of_op("parameterValues") if m.get("id") == request_id), None)
+        self.wait(lambda: answer() is not None, 60, f"the parameterValues answer to {op} {request_id}")
+        return {p["name"]: p for p in answer()["parameters"]}
 
     def close(self):
         self._stop = True
@@ -578,3 +595,87 @@ def test_live_view_binds_loopback_and_refuses_another_address_unless_opened(doma
             out = proc.communicate(timeout=30)[0]
         assert proc.returncode == 0, out
         assert ("OPEN to other machines" in out) == (expected == "0.0.0.0"), out
+
+
+def _node_call(observer, srv_type, service, request):
+    """The response of a call to ``service`` from the test's own rclpy node (not the bridge)."""
+    client = observer.node.create_client(srv_type, service)
+    try:
+        assert client.wait_for_service(timeout_sec=STARTUP_S), f"{service} not available"
+        future = client.call_async(request)
+        observer.wait_for(future.done, 60, f"the answer of {service}")
+        return future.result()
+    finally:
+        observer.node.destroy_client(client)
+
+
+def test_parameters_of_the_nodes_through_the_protocol(domain, observer, start_bench):
+    """Issue 19, item 13: the server has the parameters capability; through the protocol a client
+    reads controller_node's parameters (the names and values its own ListParameters/GetParameters
+    services give the test's rclpy node), sets one (an integer for a double, as the app sends `3`,
+    is taken as 3.0, as by `ros2 param set`), and a refused value (out of range, read-only, wrong
+    type) comes back as an error status holding the reason the node itself gives the same request,
+    with the old value; the node keeps running; a change made on the ROS side reaches a client
+    that subscribed to the parameter."""
+    b = start_bench(nodes=("controller_node",))
+    node = "/amb/controller_node"
+    port = free_port()
+    proc = subprocess.Popen(BRIDGE + ["--ros-args", "-r", "__ns:=/amb", "-p", f"port:={port}"],
+                            env={**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1"},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = None
+    try:
+        client = FoxgloveClient(port, timeout=60)
+        client.wait(lambda: client.of_op("serverInfo"), 30, "serverInfo")
+        assert {"parameters", "parametersSubscribe"} <= set(client.of_op("serverInfo")[0]["capabilities"])
+
+        names = _node_call(observer, ListParameters, f"{node}/list_parameters", ListParameters.Request()).result.names
+        direct = _node_call(observer, GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names))
+        expected = {f"{node}.{n}": parameter_value_to_python(v) for n, v in zip(names, direct.values)}
+
+        def got_all():
+            got = client.parameters_request("getParameters", f"all-{time.monotonic_ns()}", parameterNames=[])
+            return {n: p for n, p in got.items() if n.startswith(node + ".")}
+        client.wait(lambda: set(got_all()) == set(expected), 60, f"every parameter of {node}")
+        served = got_all()
+        assert {n: p["value"] for n, p in served.items()} == expected
+        assert served[f"{node}.kp"].get("type") == "float64"       # a double stays a double (50.0 is not 50)
+        got = client.parameters_request("getParameters", "kp", parameterNames=[f"{node}.kp"])
+        assert got[f"{node}.kp"]["value"] == expected[f"{node}.kp"]
+
+        def node_value(name):
+            res = _node_call(observer, GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name]))
+            return parameter_value_to_python(res.values[0])
+
+        got = client.parameters_request("setParameters", "set-kp", parameters=[{"name": f"{node}.kp", "value": 3}])
+        assert got[f"{node}.kp"]["value"] == 3.0 and node_value("kp") == 3.0
+        for i, (name, bad) in enumerate((("kp", -1.0), ("sample_rate_hz", 50000.0), ("kp", "fast"))):
+            direct = _node_call(observer, SetParameters, f"{node}/set_parameters", SetParameters.Request(
+                parameters=[RclpyParameter(name, value=bad).to_parameter_msg()])).results[0]
+            assert not direct.successful and direct.reason
+            before = node_value(name)
+            n_status = len(client.of_op("status"))
+            got = client.parameters_request("setParameters", f"bad-{i}",
+                                            parameters=[{"name": f"{node}.{name}", "value": bad}])
+            assert got[f"{node}.{name}"]["value"] == before == node_value(name), "the old value is kept"
+            status = client.of_op("status")[n_status:]
+            assert len(status) == 1 and status[0]["level"] == 2, status
+            assert direct.reason in status[0]["message"] and f"{node}.{name}" in status[0]["message"]
+        assert_alive(b)
+        assert node_value("kp") == 3.0
+
+        client.ws.send(json.dumps({"op": "subscribeParameterUpdates", "parameterNames": [f"{node}.kp"]}))
+        client.parameters_request("getParameters", "after-subscribe", parameterNames=[])   # handled in order
+        assert _node_call(observer, SetParameters, f"{node}/set_parameters", SetParameters.Request(
+            parameters=[RclpyParameter("kp", value=4.0).to_parameter_msg()])).results[0].successful
+
+        def pushed():
+            return any(m.get("id") is None and any(p["name"] == f"{node}.kp" and p["value"] == 4.0
+                                                   for p in m["parameters"]) for m in client.of_op("parameterValues"))
+        client.wait(pushed, 60, "kp = 4.0 set on the ROS side pushed to the subscribed client")
+    finally:
+        if client is not None:
+            client.close()
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
