@@ -432,7 +432,9 @@ def test_live_view_of_a_drop(domain, params, tmp_path):
     while levitated) and not after the drop; the thinned truth batches keep every 10th control
     sample (spacing 10 Ts, Ts from the parameters); each message is logged at its sim time
     (header stamp); /amb/fail called through the protocol answers as the ROS service does
-    (success, then 'already failed') and power_cut appears on /amb/events; the recorder's
+    (success, then 'already failed') and power_cut appears on /amb/events and, power off at the
+    cut's time, on /amb/plant_state, which a client connecting after the drop gets again with the
+    session's start and the cut; the recorder's
     start/stop answer through the protocol; every topic the layout names is advertised and in
     the bag the DAQ wrote of this drop.
     """
@@ -453,7 +455,7 @@ def test_live_view_of_a_drop(domain, params, tmp_path):
         client.wait(lambda: "serverInfo" in client.ops and client.channels and "advertiseServices" in client.ops,
                     30, "serverInfo, advertise and advertiseServices")
         info = client.ops["serverInfo"][0]
-        assert {"services", "time"} <= set(info["capabilities"]) and info["supportedEncodings"] == ["cdr"]
+        assert {"services", "time", "parameters"} <= set(info["capabilities"]) and info["supportedEncodings"] == ["cdr"]
         by_topic = {c["topic"]: c for c in client.channels.values()}
         for topic, msgtype in (("/amb/truth/joint_states", "sensor_msgs/msg/JointState"),
                                ("/amb/truth/journal_left", "geometry_msgs/msg/PointStamped"),
@@ -504,6 +506,26 @@ def test_live_view_of_a_drop(domain, params, tmp_path):
             return any(w.wrench.force.x != 0.0 or w.wrench.force.y != 0.0
                        for cb in ("left", "right") for _t, w in client.decoded(f"/amb/truth/contact_{cb}"))
         client.wait(touched, 120, "a contact force after the drop")
+
+        def plant_states(c):
+            return [json.loads(m.data) for _t, m in c.decoded("/amb/plant_state")]
+        client.wait(lambda: any(st["kind"] == "power_cut" for st in plant_states(client)), 60,
+                    "power_cut on /amb/plant_state")
+        state = next(st for st in plant_states(client) if st["kind"] == "power_cut")
+        assert state["power"] == "off" and abs(state["t"] - t_cut) <= 1.5 * ts_s
+
+        # --- a client that connects after the drop: the latched plant state, the start and the cut ---
+        late = FoxgloveClient(port)
+        try:
+            late.wait(lambda: any(c["topic"] == "/amb/plant_state" for c in late.channels.values()), 30,
+                      "the late client's advertise")
+            late.subscribe_all()
+            late.wait(lambda: plant_states(late) and {"start", "power_cut"} <= {
+                json.loads(m.data)["kind"] for _t, m in late.decoded("/amb/events")}, 60,
+                "the plant state, the start and the cut for the late client")
+            assert plant_states(late)[0]["power"] == "off" and plant_states(late)[0]["t"] == state["t"]
+        finally:
+            late.close()
         with client.lock:
             times = list(client.times)
         assert times and times == sorted(times) and times[-1] >= t_cut * 1e9 * 0.99
