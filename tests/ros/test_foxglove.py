@@ -305,6 +305,43 @@ def test_plant_state_is_latched_for_each_new_subscriber():
         view.close()
 
 
+def _documented_handshakes() -> list[tuple[list[str] | None, int, str | None]]:
+    """(subprotocols offered or None, HTTP status, subprotocol answered) of each row of the table
+    docs/bench.md gives between its subprotocols markers."""
+    text = (ROOT / "docs" / "bench.md").read_text()
+    table = text.split("<!-- subprotocols:", 1)[1].split("<!-- end subprotocols -->", 1)[0]
+    rows = []
+    for line in table.splitlines()[3:]:
+        offered, answer = [cell.strip() for cell in line.strip("|").split("|")][:2]
+        names = re.findall(r"`([^`]+)`", offered) or None
+        assert names or offered == "none", line
+        status = int(answer.split(",")[0])
+        chosen = re.findall(r"`([^`]+)`", answer)
+        rows.append((names, status, chosen[0] if chosen else None))
+    return rows
+
+
+def test_subprotocols_answered_as_the_docs_say():
+    """Issue 19, item 14: which subprotocol offers the server (foxglove-sdk 0.30.3) takes, seen by
+    a raw WebSocket handshake, is what docs/bench.md's table says row by row: `foxglove.sdk.v1`
+    alone or beside `foxglove.websocket.v1` gets 101 with `foxglove.sdk.v1`; `foxglove.websocket.v1`
+    alone (@foxglove/ws-protocol 0.8.0's default, Lichtblick before 1.22.1) and no offer get 400."""
+    rows = _documented_handshakes()
+    assert {tuple(r[0] or ()) for r in rows} >= {("foxglove.sdk.v1",), ("foxglove.websocket.v1",), ()}
+    view = LiveView(lambda name: b"", port=free_port())
+    try:
+        for offered, status, chosen in rows:
+            try:
+                with ws_client.connect(f"ws://127.0.0.1:{view.port}", subprotocols=offered, proxy=None,
+                                       open_timeout=10) as ws:
+                    got = (ws.response.status_code, ws.subprotocol)
+            except InvalidStatus as exc:
+                got = (exc.response.status_code, None)
+            assert got == (status, chosen), f"offered {offered}: {got}, the docs say {(status, chosen)}"
+    finally:
+        view.close()
+
+
 def test_batch_thinning_keeps_evenly_spaced_rows_across_batches():
     """Every stride-th control sample survives, also when batches are not multiples of the stride:
     the kept times are those of a grid with spacing stride x Ts (closed form), across batches."""
