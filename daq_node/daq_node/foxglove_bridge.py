@@ -10,8 +10,9 @@ Foxglove WebSocket server (foxglove-sdk) with their ROS 2 schemas, thinned to a 
 ``poll_period_s`` (20 ms) the node takes whatever queued on all of them at once, so the process
 wakes ~50 times per wall second whatever the message rate (one executor callback per message
 woke it ~300 times and took the CPU from the lockstep loop at every wake-up); the executor only
-runs while a forwarded service call waits for its answer. The app's service calls on ``/amb/fail``, ``/amb/restore``,
-``/daq/start_recording`` and ``/daq/stop_recording`` are forwarded to the ROS services of the
+runs while a forwarded service call waits for its answer, and each poll answers the requests
+queued on the node's own services (its parameters). The app's service calls on ``/amb/fail``,
+``/amb/restore``, ``/daq/start_recording`` and ``/daq/stop_recording`` are forwarded to the ROS services of the
 same names and answered with their std_srvs/Trigger response. Like ``amb-bench fail``, a Fail
 press waits until daq_node (if it is on the graph) holds its pre-trigger window, so the bag of
 the drop is whole.
@@ -319,6 +320,20 @@ class FoxgloveBridge(Node):
             changed += NodeParameters.changed(taken[0])
         self.view.publish_parameters(changed)
         self.view.tick()
+        for service in self.services:
+            self._answer(service)
+
+    @staticmethod
+    def _answer(service):
+        """Answer the requests queued on one of the node's own services (its parameters: ``ros2
+        param set`` on the bridge), as the executor would; the executor spins only while a forwarded
+        call waits."""
+        for _ in range(TAKE_LIMIT):
+            with service.handle:
+                request, header = service.handle.service_take_request(service.srv_type.Request)
+            if header is None:
+                return
+            service.send_response(service.callback(request, service.srv_type.Response()), header)
 
     def _wait_for_recorder(self):
         """Before a cut: with a recorder on the graph, wait until it is armed (or recording)."""

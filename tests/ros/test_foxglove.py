@@ -738,3 +738,36 @@ def test_parameters_of_the_nodes_through_the_protocol(domain, observer, start_be
         proc.send_signal(signal.SIGINT)
         out = proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
+
+
+def test_the_bridge_serves_its_own_parameters_while_idle(domain, observer):
+    """`ros2 param set /amb/foxglove_bridge max_rate_hz 20` (its run-time parameters, bench.md): the
+    bridge answers its own parameter services while no app request is waiting (it polls its topics
+    instead of spinning): a value in range is taken - the app then reads it through the protocol -,
+    one out of range is refused with the reason and the old value kept."""
+    port = free_port()
+    proc = subprocess.Popen(BRIDGE + ["--ros-args", "-r", "__ns:=/amb", "-p", f"port:={port}"],
+                            env={**os.environ, **domain.env(), "PYTHONUNBUFFERED": "1"},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    node = "/amb/foxglove_bridge"
+    client = None
+    try:
+        client = FoxgloveClient(port, timeout=60)
+
+        def set_rate(value):
+            return _node_call(observer, SetParameters, f"{node}/set_parameters", SetParameters.Request(
+                parameters=[RclpyParameter("max_rate_hz", value=value).to_parameter_msg()])).results[0]
+        assert set_rate(20.0).successful
+        refused = set_rate(5000.0)
+        assert not refused.successful and "max_rate_hz" in refused.reason and "1000" in refused.reason
+        res = _node_call(observer, GetParameters, f"{node}/get_parameters",
+                         GetParameters.Request(names=["max_rate_hz"]))
+        assert parameter_value_to_python(res.values[0]) == 20.0
+        got = client.parameters_request("getParameters", "rate", parameterNames=[f"{node}.max_rate_hz"])
+        assert got[f"{node}.max_rate_hz"]["value"] == 20.0
+    finally:
+        if client is not None:
+            client.close()
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
