@@ -26,7 +26,8 @@ costs one check per message):
   session's ``start`` and every cut and restore since (:data:`MILESTONE_KINDS`), so a browser that
   connects late lists the start and every cut however many events came since (the layout's
   event table drops repeats).
-* **latched** (``/daq/recording``, published on change): every message, and the latest again
+* **latched** (``/daq/recording``, the recorder's state, and ``/amb/plant_state``, the plant's
+  power state: both published on change, transient local): every message, and the latest again
   to each new subscriber.
 
 Not carried: the per-sample loop topics ``/amb/sensor_voltage`` and ``/amb/control_current``
@@ -38,6 +39,13 @@ last row, an event's ``t``), as in the bags.
 Services: ``/amb/fail``, ``/amb/restore``, ``/daq/start_recording``, ``/daq/stop_recording``
 (std_srvs/srv/Trigger, CDR), each forwarded by the adapter to the ROS service of that name; a
 failed or unanswered call reaches the app as a service-call failure with the reason.
+
+Parameters (``parameters`` capability): the nodes' ROS parameters, named
+``<node's full name>.<parameter>`` (``/amb/controller_node.kp``, as ros-foxglove-bridge names
+them). The adapter reads and sets them through each node's rcl_interfaces services, so a value is
+checked as ``ros2 param set`` checks it; a refused value keeps the old one, comes back to the app
+with it and the node's reason as an error status, and the node keeps running. A change made
+elsewhere (``ros2 param set``, ``/parameter_events``) reaches the clients that subscribed to it.
 
 Network: the server binds to loopback unless asked for another address on purpose
 (:func:`check_bind_address`), like the bench's DDS traffic.
@@ -51,11 +59,11 @@ import struct
 import threading
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Protocol
 
 import foxglove
 from foxglove import MessageSchema, Schema, Service, ServiceSchema
-from foxglove.websocket import Capability
+from foxglove.websocket import Capability, Parameter, ParameterType, StatusLevel
 
 from .bag import message_definition, qos_profile
 from .clock import BenchClock
@@ -64,6 +72,10 @@ from .session import INPUT_TOPICS, LOOP_SAMPLES, OUTPUT_TOPICS, RosbagsCodec
 STATE, BATCH, EVENT, LATCHED = "state", "batch", "event", "latched"
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 RECORDING_TOPIC = "/daq/recording"
+#: sim_node's latched power state (amb_ros.lockstep.PLANT_STATE_TOPIC / PLANT_STATE_QOS: reliable,
+#: transient local, depth 1; std_msgs/String JSON with the change's ``t``, ``kind`` and ``power``)
+PLANT_STATE_TOPIC = "/amb/plant_state"
+LATCHED_TOPICS = (RECORDING_TOPIC, PLANT_STATE_TOPIC)
 EVENTS_TOPIC = "/amb/events"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: events kept for late subscribers (the depth of the events topic's transient-local history)
@@ -142,11 +154,12 @@ def live_topics() -> dict[str, LiveTopic]:
     table = {}
     sources = [(t, ty, q) for t, (ty, group, q) in INPUT_TOPICS.items() if group != LOOP_SAMPLES]
     sources += [(t, ty, q) for t, (ty, q) in OUTPUT_TOPICS.items()]
-    sources.append((RECORDING_TOPIC, "std_msgs/msg/String", qos_profile(durability="transient_local", depth=1)))
+    sources += [(t, "std_msgs/msg/String", qos_profile(durability="transient_local", depth=1))
+                for t in LATCHED_TOPICS]
     for topic, msgtype, q in sources:
         if topic in (EVENTS_TOPIC, DIAGNOSTICS_TOPIC):
             kind = EVENT
-        elif topic == RECORDING_TOPIC:
+        elif topic in LATCHED_TOPICS:
             kind = LATCHED
         elif msgtype == FLOAT64_MULTIARRAY:
             kind = BATCH
@@ -215,10 +228,42 @@ class BatchThinner:
         return self.codec.multiarray(columns, kept), int(round(float(kept[-1, 0]) * 1e9))
 
 
-class _Listener:
-    """Foxglove server callbacks: which channels just got a subscriber (for the replays)."""
+def parameter_name(node: str, name: str) -> str:
+    """The app's name of parameter ``name`` of the node whose full name is ``node``."""
+    return f"{node}.{name}"
 
-    def __init__(self):
+
+def split_parameter_name(full: str) -> tuple[str, str]:
+    """(node's full name, parameter name) of an app's parameter name; ROS node names hold no dot.
+
+    Raises ValueError naming what is accepted.
+    """
+    node, dot, name = full.partition(".")
+    if not (node.startswith("/") and dot and name):
+        raise ValueError(f"parameter {full!r} is not a node parameter: accepted '/<node>.<parameter>', "
+                         f"e.g. '/amb/controller_node.kp'")
+    return node, name
+
+
+def to_foxglove_parameter(name: str, value) -> Parameter:
+    """A parameter for the app from its Python value (floats keep their type: 50.0 is not 50)."""
+    if isinstance(value, (bytes, bytearray)):
+        return Parameter(name, value=bytes(value))          # a byte array (base64 on the wire)
+    if isinstance(value, float):
+        return Parameter(name, value=value, type=ParameterType.Float64)
+    if isinstance(value, (list, tuple)):
+        value = list(value)
+        if value and all(isinstance(v, float) for v in value):
+            return Parameter(name, value=value, type=ParameterType.Float64Array)
+    return Parameter(name, value=value)
+
+
+class _Listener:
+    """Foxglove server callbacks: which channels just got a subscriber (for the replays), and the
+    app's parameter requests (handed to the view)."""
+
+    def __init__(self, view=None):
+        self.view = view
         self.lock = threading.Lock()
         self.new_subscriptions: set[int] = set()
 
@@ -227,6 +272,18 @@ class _Listener:
             self.new_subscriptions.add(channel.id)
 
     def on_unsubscribe(self, client, channel):
+        pass
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        return self.view.get_parameters(list(param_names))
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        return self.view.set_parameters(parameters)
+
+    def on_parameters_subscribe(self, param_names):
+        pass                                   # the server keeps who subscribed to what
+
+    def on_parameters_unsubscribe(self, param_names):
         pass
 
     def take(self) -> set[int]:
@@ -244,17 +301,30 @@ def trigger_service_schema() -> ServiceSchema:
             name=f"{TRIGGER_TYPE}_Response", encoding="ros2msg", data=TRIGGER_RESPONSE_SCHEMA.encode())))
 
 
+class ParameterAccess(Protocol):
+    """The nodes' parameters as the adapter reaches them (names as :func:`parameter_name` makes them,
+    values as Python values: bool, int, float, str, bytes or a list of one of them)."""
+
+    def get(self, names: list[str]) -> list[tuple[str, object]]:
+        """(name, value) of each of ``names`` that exists; of every parameter of every node if empty."""
+
+    def set(self, changes: list[tuple[str, object]]) -> tuple[list[tuple[str, object]], list[str]]:
+        """Set each (name, value) as ``ros2 param set`` does -> ((name, value now) of each, one line
+        per refused change with the node's reason)."""
+
+
 class LiveView:
     """The Foxglove server, one channel per bridged topic, the thinning, the service forwarding.
 
     ``call_service(name) -> bytes`` (from the adapter) calls the ROS service ``name`` and returns
     the CDR of its std_srvs/Trigger response, or raises with the reason (sent to the app).
-    ``clock`` gives wall seconds (monotonic).
+    ``parameters`` (a :class:`ParameterAccess`, from the adapter) serves the nodes' parameters:
+    with it the server has the ``parameters`` capability. ``clock`` gives wall seconds (monotonic).
     """
 
     def __init__(self, call_service: Callable[[str], bytes], address="127.0.0.1", port=DEFAULT_PORT,
                  open_to_network=False, max_rate_hz=50.0, batch_row_stride=10, name="AMB rotor-drop bench",
-                 clock=time.monotonic):
+                 clock=time.monotonic, parameters: ParameterAccess | None = None):
         self.address = check_bind_address(address, open_to_network)
         port = check_port(port)
         if not max_rate_hz > 0:
@@ -263,7 +333,8 @@ class LiveView:
         self.clock = clock
         self.codec = RosbagsCodec()
         self.context = foxglove.Context()
-        self.listener = _Listener()
+        self.listener = _Listener(self)
+        self.parameters = parameters
         self.channels = {}
         for t in self.topics.values():
             text, _hash = message_definition(t.msgtype)
@@ -273,7 +344,7 @@ class LiveView:
         self._topic_of = {ch.id(): topic for topic, ch in self.channels.items()}
         self.set_rates(max_rate_hz, batch_row_stride)
         self.history = {EVENTS_TOPIC: collections.deque(maxlen=EVENT_HISTORY),
-                        RECORDING_TOPIC: collections.deque(maxlen=1)}
+                        **{t: collections.deque(maxlen=1) for t in LATCHED_TOPICS}}
         # the app's time: moved by /clock and the truth rows only, as the recorder's (amb_daq.clock)
         self.bench_time = BenchClock(now_ns=0)
         self.milestones: list[tuple[bytes, int]] = []     # this session's start, cuts and restores
@@ -282,9 +353,12 @@ class LiveView:
         self.dropped = collections.Counter()
         services = [Service(n, schema=trigger_service_schema(), handler=self._service_handler(call_service))
                     for n in SERVICES]
+        capabilities = [Capability.Services, Capability.Time]
+        if parameters is not None:
+            capabilities.append(Capability.Parameters)
         try:
             self.server = foxglove.start_server(
-                name=name, host=self.address, port=port, capabilities=[Capability.Services, Capability.Time],
+                name=name, host=self.address, port=port, capabilities=capabilities,
                 supported_encodings=["cdr"], services=services, context=self.context,
                 server_listener=self.listener)
         except (RuntimeError, OSError) as exc:
@@ -366,7 +440,7 @@ class LiveView:
     def replay(self, topic) -> list[tuple[bytes, int]]:
         """What a new subscriber of ``topic`` gets: for the events, the session's start, cuts and
         restores older than the kept history, then the last EVENT_HISTORY events; else the kept
-        history (the recorder's latest state)."""
+        history (a latched topic's latest message)."""
         kept = list(self.history.get(topic, ()))
         if topic != EVENTS_TOPIC:
             return kept
@@ -374,7 +448,7 @@ class LiveView:
         return [m for m in self.milestones if m[0] not in recent] + kept
 
     def tick(self):
-        """Send the kept events and recorder state to channels that got a subscriber (adapter timer)."""
+        """Send the kept events and latched states to channels that got a subscriber (adapter timer)."""
         for channel_id in self.listener.take():
             topic = self._topic_of.get(channel_id)
             for raw, t_ns in self.replay(topic):
@@ -391,7 +465,7 @@ class LiveView:
             return None
 
     def _event_time(self, topic, raw) -> int:
-        if topic == EVENTS_TOPIC:
+        if topic in (EVENTS_TOPIC, PLANT_STATE_TOPIC):
             try:
                 return int(round(float(json.loads(self.codec.decode(raw, "std_msgs/msg/String").data)["t"]) * 1e9))
             except (ValueError, KeyError, TypeError):
@@ -412,6 +486,33 @@ class LiveView:
         self.channels[topic].log(raw, log_time=max(int(t_ns), 0))
         if count:
             self.forwarded[topic] += 1
+
+    # ---- parameters ----------------------------------------------------------------------------
+    def get_parameters(self, names: list[str]) -> list[Parameter]:
+        """The app's getParameters (all of them if ``names`` is empty); runs on a foxglove-sdk thread."""
+        try:
+            values = self.parameters.get(names)
+        except Exception as exc:  # noqa: BLE001 - whatever failed, the app gets the reason
+            self.server.publish_status(f"parameters not read: {exc}", StatusLevel.Error)
+            return []
+        return [to_foxglove_parameter(n, v) for n, v in values]
+
+    def set_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
+        """The app's setParameters: each refused change comes back as an error status with the
+        node's reason, and every named parameter with its value now (the old one if refused)."""
+        changes = [(p.name, p.get_value()) for p in parameters]
+        try:
+            values, refusals = self.parameters.set(changes)
+        except Exception as exc:  # noqa: BLE001 - whatever failed, the app gets the reason
+            values, refusals = [], [f"parameters not set: {exc}"]
+        for reason in refusals:
+            self.server.publish_status(reason, StatusLevel.Error)
+        return [to_foxglove_parameter(n, v) for n, v in values]
+
+    def publish_parameters(self, values: list[tuple[str, object]]):
+        """Parameter values changed elsewhere, to the clients that subscribed to them."""
+        if values:
+            self.server.publish_parameter_values([to_foxglove_parameter(n, v) for n, v in values])
 
     # ---- services ------------------------------------------------------------------------------
     @staticmethod
