@@ -44,7 +44,7 @@ from amb_params.cli_types import integer, real
 from amb_params.paths import unwritable
 
 from .graph_client import Client, RecorderWatch, recorder_verdict, refuse_if_bench_running, wait_for_recorder
-from .network import PROFILE_VARS, default_params_file, network_env, network_summary
+from .network import PROFILE_VARS, default_params_file, network_env, network_summary, tool_shell_hint
 
 NODES = {
     "sim_node": "sim_node.sim",
@@ -353,6 +353,9 @@ def cmd_up(args) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     print(f"amb-bench: starting {', '.join(nodes)} in namespace /amb with {bench.params_file}", flush=True)
     print(f"amb-bench: {network_summary(bench.env)}", flush=True)
+    hint = tool_shell_hint(bench.env)
+    if hint:
+        print(f"amb-bench: {hint}", flush=True)
     bench.start()
     code = 0
     ended = None

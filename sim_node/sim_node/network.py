@@ -7,6 +7,7 @@ ROS_STATIC_PEERS, opens it on purpose (docs/bench.md, "Network").
 """
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
@@ -99,6 +100,30 @@ def network_summary(env) -> str:
     if profile and Path(profile).name == LOCALHOST_PROFILE:
         return f"network: closed ({where}; loopback and shared memory only, {profile})"
     return f"network: {where}; transports from {profile or 'Fast DDS defaults'} (not the bench's loopback profile)"
+
+
+def localhost_peer_slots() -> int:
+    """maxInitialPeersRange of the bench's loopback profile: how many participant slots of the
+    domain its announcements reach on 127.0.0.1."""
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(_installed(LOCALHOST_PROFILE)).getroot()
+    return int(root.find(".//f:maxInitialPeersRange", ns).text)
+
+
+def tool_shell_hint(env) -> str | None:
+    """The line telling a user how a shell running ``ros2`` against a closed bench must be set up.
+
+    The closed bench listens on loopback unicast only and announces itself to the ports of the
+    first ``maxInitialPeersRange`` (32) participant slots of its domain; a shell without
+    ROS_AUTOMATIC_DISCOVERY_RANGE (Jazzy's default SUBNET) announces itself by multicast only, so
+    it is found only while it holds one of those 32 slots, and ``ros2 service call`` then waits
+    "for service to become available" to its timeout. None for an open bench."""
+    if bench_is_open(env):
+        return None
+    domain = env.get("ROS_DOMAIN_ID", "0") or "0"
+    return (f"ros2 in another shell: export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+            f"(without the range a ros2 process finds this closed bench only among the domain's first "
+            f"{localhost_peer_slots()} DDS participants)")
 
 
 def _resolved(path) -> str:

@@ -4,17 +4,21 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
 from amb_plant.truth import TRUTH_COLUMNS
 from _graph import STARTUP_S, orbit_radius
 from _mini_controller import MiniController
+
+PROFILE = Path(__file__).resolve().parents[2] / "sim_node" / "config" / "fastdds_localhost.xml"
 
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
 RATE = 20000.0
@@ -169,6 +173,12 @@ def test_ctrl_c_exits_non_zero_and_names_a_node_that_exits_badly_on_sigint(domai
         assert "stopped: sim_node exit 0, controller_node exit 5" in out, out
         assert "controller_node did not stop cleanly: exit code 5 (last line: stand-in: SIGINT, exiting 5)" in out, out
         assert "sim_node did not stop cleanly" not in out, out
+        # the closed bench tells the user how a shell running ros2 must be set up (docs/bench.md: a
+        # shell without the range is found only among the profile's maxInitialPeersRange slots)
+        slots = re.search(r"<maxInitialPeersRange>(\d+)</maxInitialPeersRange>", PROFILE.read_text()).group(1)
+        assert (f"ros2 in another shell: export ROS_DOMAIN_ID={domain.id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+                f"(without the range a ros2 process finds this closed bench only among the domain's first "
+                f"{slots} DDS participants)") in out, out
     finally:
         if p.poll() is None:
             p.kill()
