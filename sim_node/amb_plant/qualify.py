@@ -45,8 +45,9 @@ resting on both catcher bearings, power off; power on with the law pre-loaded (a
 does): time to lift off (both journals free from then on) and to settle (probe-plane radius within
 0.1 c_min of its final value from then on), or "did not lift off" with the reason. Restore: the
 levitated rotor at running speed, power cut; it falls onto the catcher bearings and rubs for
-``rub_s`` (0.03 s) from its first contact, then the power comes back (a rubbing rotor, not one
-caught in mid-air; its state at power-on is reported). Repeated from ``restore_phases`` (3) cut
+``rub_s`` (0.03 s) from its first contact, then the power comes back at the next sample a journal
+touches (a rotor in contact, not one caught in mid-air between bounces; its state at power-on is
+reported). Repeated from ``restore_phases`` (3) cut
 instants spread over one revolution; the reported restore is the worst of them.
 """
 from __future__ import annotations
@@ -84,6 +85,8 @@ ZOOM_LINES = 5
 REPEATABILITY_LIMIT = math.radians(0.4)
 #: restore test: the longest wait (s) for the falling rotor's first catcher-bearing contact
 MAX_FALL_S = 0.1
+#: periods added, one at a time, while a line still changes by more than REPEATABILITY_LIMIT per period
+MAX_EXTRA_SETTLE_PERIODS = 8
 #: halvings of the excitation's amplitude tried while a coil's command reaches the current limit
 SATURATION_RETRIES = 4
 
@@ -256,6 +259,15 @@ class ChannelResult:
     @property
     def zone(self) -> str:
         return sensitivity_zone(self.peak) if self.stable else "D"
+
+    @property
+    def summary(self) -> str:
+        """The axis' word in a command's summary line: its peak, ``unstable`` or ``not measured``,
+        and ``UNSETTLED`` when a line still changed by more than REPEATABILITY_LIMIT between the last
+        periods (the peak may then be under-read: measure with more settle periods)."""
+        if not self.stable:
+            return "not measured" if self.reason.startswith("not measured") else "unstable"
+        return f"{self.peak:.3f}" + (" UNSETTLED" if self.repeatability > REPEATABILITY_LIMIT else "")
 
     def describe_peak(self) -> str:
         """One line: the peak, its frequency, the resolution there, and the harmonic flag."""
@@ -508,7 +520,8 @@ def excite_linear(plant, ctrl, reference, axis_index, make_sequence, n_total, am
     """:func:`_excite` from copies of ``plant``/``ctrl`` with ``make_sequence(amplitude)``, the
     amplitude halved and the run repeated (from the same state) while a coil's command reaches the
     law's current limit (the clip |i_c| <= i_max makes the loop nonlinear: its intermodulation lands
-    on the lines, a few % at the peak). Returns (injected, V', V, amplitude, samples run, note)."""
+    on the lines, a few % at the peak). Returns (injected, V', V, amplitude, samples run, note, (plant,
+    controller) at the end of the kept run: :func:`settle_further` continues from there)."""
     limit = ctrl.gains.current_limit * (1.0 - 1e-9)
     samples, note, first = 0, "", amplitude
     for attempt in range(SATURATION_RETRIES + 1):
@@ -521,9 +534,10 @@ def excite_linear(plant, ctrl, reference, axis_index, make_sequence, n_total, am
         if peak_i < limit:
             break
         if attempt == SATURATION_RETRIES:
-            return e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, True)
+            return (e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, True),
+                    (p, c))
         amplitude *= 0.5
-    return e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, False)
+    return e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, False), (p, c)
 
 
 def saturation_note(first: float, amplitude: float, limit_A: float, still_saturated: bool) -> str:
@@ -577,14 +591,21 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     n = ex.length
     requested = amplitude
     try:
-        e, y, before, amplitude, samples, note = excite_linear(plant, ctrl, reference, ex.axis,
-                                                               lambda a: ex.sequence * (a / requested), n,
-                                                               amplitude, guard, progress)
+        e, y, before, amplitude, samples, note, state = excite_linear(plant, ctrl, reference, ex.axis,
+                                                                      lambda a: ex.sequence * (a / requested), n,
+                                                                      amplitude, guard, progress)
+        f, gs, go, rep, _ = line_response(ex.period, ex.line_bins, ex.lines_hz, e, y, options.settle_periods,
+                                          options.periods)
+        if rep > REPEATABILITY_LIMIT:
+            e, y, before, extra, (f, gs, go, rep) = settle_further(
+                state, reference, ex, ex.sequence * (amplitude / requested), e, y, before, options, guard, progress)
+            samples += extra * ex.period
+            if extra:
+                note = "; ".join(x for x in (note, f"{extra} settle periods added (a line still changed by more "
+                                                   f"than {100 * REPEATABILITY_LIMIT:.2g} % per period)") if x)
     except _Stopped as stop:
         return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude, stable=False,
                              reason=f"unstable during the {axis} measurement: {stop.reason}", max_radius_m=guard)
-    f, gs, go, rep, _ = line_response(ex.period, ex.line_bins, ex.lines_hz, e, y, options.settle_periods,
-                                      options.periods)
     g = params.probe.sensitivity
     d = before / g - 0.5 * params.amb.air_gap
     radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
@@ -600,13 +621,37 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     return res
 
 
+def settle_further(state, reference, ex, sequence, e, y, before, options, guard, progress=None):
+    """Continue the multisine one period at a time from ``state`` (plant, controller) while a line
+    still changes by more than REPEATABILITY_LIMIT from one period to the next, at most
+    MAX_EXTRA_SETTLE_PERIODS; the lines come from the last ``options.periods`` periods. Returns
+    (e, y, before, periods added, (f, G_s, G_o, repeatability))."""
+    plant, ctrl = state
+    n = ex.period
+    total = len(e)
+    inj = np.zeros((n, 4))
+    inj[:, ex.axis] = sequence
+    extra = 0
+    lines = line_response(n, ex.line_bins, ex.lines_hz, e, y, total // n - options.periods, options.periods)[:4]
+    while lines[3] > REPEATABILITY_LIMIT and extra < MAX_EXTRA_SETTLE_PERIODS:
+        seen, more = run_loop(plant, ctrl, n, inj, guard, progress)
+        ref = reference.seen(total + n)[total:]
+        e = np.concatenate([e, sequence])
+        y = np.concatenate([y, seen[:, ex.axis] - ref[:, ex.axis]])
+        before = np.concatenate([before, more])
+        total += n
+        extra += 1
+        lines = line_response(n, ex.line_bins, ex.lines_hz, e, y, total // n - options.periods, options.periods)[:4]
+    return e, y, before, extra, lines
+
+
 def zoom_lines(res: ChannelResult, plant, ctrl, reference, axis_index, options, amplitude, guard, progress=None):
     """Measure ZOOM_LINES lines around the peak between the grid's lines (``res`` updated in place;
     the lines: :func:`zoom_plan`)."""
     ts = ctrl.sample_time
     res.zoom_center_hz, n, bins = zoom_plan(res.f_hz, res.g_s, res.resolution_hz, ts)
     total = (max(1, options.settle_periods) + 1) * n
-    e, y, _, used, samples, note = excite_linear(plant, ctrl, reference, axis_index,
+    e, y, _, used, samples, note, _ = excite_linear(plant, ctrl, reference, axis_index,
                                                  lambda a: schroeder_multisine(n, bins, a), total, amplitude,
                                                  guard, progress)
     f, gs, go, _, _ = line_response(n, bins, bins / (n * ts), e, y, max(1, options.settle_periods), 1)
@@ -727,7 +772,8 @@ def restore_test(plant, ctrl, params, options: QualifyOptions, model="linear", p
 
 def _restore_after_rub(plant, ctrl, params, options, model, progress=None) -> Transient:
     """One restore: cut now, wait for the first catcher-bearing contact (at most MAX_FALL_S), rub
-    for ``rub_s``, power on and follow for ``restore_s``."""
+    for ``rub_s``, then power on at the next sample a journal touches (at most MAX_FALL_S later) and
+    follow for ``restore_s``."""
     ts = ctrl.sample_time
     ctrl.relay.request_cut(immediate=True)
     k0 = int(round(plant.t / ts))
@@ -747,7 +793,11 @@ def _restore_after_rub(plant, ctrl, params, options, model, progress=None) -> Tr
         j += 1
         if progress is not None and j % 2000 == 0:
             progress(2000)
-        if (first is not None and j - first >= n_rub) or (first is None and j >= n_fall):
+        if first is None and j >= n_fall:
+            break
+        # rubbed long enough, and a journal touches now: the power comes back to a rotor in contact
+        # (a bouncing rotor is in flight between its impacts; wait for the next one, at most MAX_FALL_S)
+        if first is not None and j - first >= n_rub and (any(touching) or j - first >= n_rub + n_fall):
             break
     c_min = params.radial_clearance
     state = {"power_off_s": j * ts, "first_contact_s": None if first is None else first * ts,

@@ -124,7 +124,7 @@ def main(argv=None) -> int:
         bar(0, done=True)
         results.append(r)
         print(f"{label}: zone {r.zone} (" + ", ".join(
-            f"{a} {'unstable' if not c.stable else format(c.peak, '.3f')}" for a, c in r.sensitivity.items())
+            f"{a} {c.summary}" for a, c in r.sensitivity.items())
             + f"); orbit zone {r.orbit.get('zone')}; {r.samples} samples in {r.wall_s:.1f} s")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

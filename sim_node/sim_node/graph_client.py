@@ -230,18 +230,21 @@ BENCH_LOCK_DIR = Path(tempfile.gettempdir()) / "amb_bench_up"
 _held_domain_locks: dict[str, object] = {}
 
 
-def hold_domain_lock(domain: str) -> bool:
-    """Take this process's lock of ``domain`` (idempotent); False when another process holds it."""
-    if domain in _held_domain_locks:
+def hold_domain_lock(domain: str, kind: str = "up") -> bool:
+    """Take this process's lock of ``domain`` (idempotent); False when another process holds it.
+    ``kind``: what is locked ("up": a bench on the domain; "qualify": a qualification over it)."""
+    key = f"{kind}:{domain}"
+    if key in _held_domain_locks:
         return True
-    BENCH_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    f = open(BENCH_LOCK_DIR / f"{domain}.lock", "w")
+    folder = BENCH_LOCK_DIR if kind == "up" else BENCH_LOCK_DIR.with_name(f"amb_bench_{kind}")
+    folder.mkdir(parents=True, exist_ok=True)
+    f = open(folder / f"{domain}.lock", "w")
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         f.close()
         return False
-    _held_domain_locks[domain] = f
+    _held_domain_locks[key] = f
     return True
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -53,11 +54,12 @@ from std_srvs.srv import Trigger
 from amb_params import ParameterError, load_parameters
 from amb_ros.rosparams import StartupError, load_physics
 from amb_plant.excitation import AXES, ExcitationError, check_amplitude, parse_request
-from amb_plant.qualify import (GUARD_FRACTION, MAX_FALL_S, SATURATION_RETRIES, ChannelResult, QualifyOptions, QualifyResult,
-                               analyse_transient, line_response, orbit_zone, repeatability_note, saturation_note,
-                               zoom_plan)
+from amb_plant.qualify import (GUARD_FRACTION, MAX_FALL_S, SATURATION_RETRIES, ChannelResult, QualifyOptions,
+                               QualifyResult, analyse_transient, line_response, orbit_zone, repeatability_note,
+                               saturation_note, zoom_plan)
 from amb_ros import lockstep
 
+from .graph_client import hold_domain_lock
 from .injection import EXCITATION_TOPIC
 
 
@@ -270,6 +272,11 @@ def run_excitation(client: BenchClient, params, request: dict, ts: float, timeou
     deadline = time.monotonic() + timeout
     last_print = time.monotonic()
     while True:
+        other = client.find_event("excitation_start", k0 * ts + 0.5 * ts)
+        if other is not None and other is not start:
+            raise HilError(f"{axis}: another excitation request replaced this one at t={other['t']:.6f} s (a second "
+                           f"amb-bench qualify, or a client setting sim_node's excitation parameter): measure "
+                           f"one at a time")
         rows = client.loop_rows(k0)
         if rows.shape[0]:
             r, _ = _radius(rows[:, 2:6], params)
@@ -494,6 +501,9 @@ def hil_qualify(params=None, options: QualifyOptions | None = None, client: Benc
             result.transients.append(_restore_hil(client, params, options, ts, timeout, log))
         result.wall_s = time.perf_counter() - t_wall
         return result
+    except KeyboardInterrupt:
+        client.set_excitation("")          # stop the multisine at once (it would run its periods out)
+        raise
     finally:
         if own:
             client.close()
@@ -508,6 +518,10 @@ def _restore_hil(client, params, options, ts, timeout, log):
     t_contact = t_cut + MAX_FALL_S if touched is None else float(touched["t"])
     k_on = int(math.ceil((t_contact + (0.0 if touched is None else options.rub_s)) / ts))
     client.wait(lambda: client.last_k() >= k_on, timeout, "the restore instant")
+    if touched is not None:      # then the next impact (a bouncing rotor is in flight between them)
+        k_give_up = k_on + int(math.ceil(MAX_FALL_S / ts))
+        client.wait(lambda: client.find_event("contact", k_on * ts) or client.last_k() >= k_give_up, timeout,
+                    "the next catcher-bearing contact")
     ok, message = client.trigger("restore", timeout)
     log(f"restore: {message}")
     powered = client.wait(lambda: client.find_event("restore", t_cut), timeout, "the restore event")
@@ -599,8 +613,17 @@ def cmd_qualify(args) -> int:
 
     def log(text):
         print(f"amb-bench qualify: {text}", file=sys.stderr, flush=True)
+    domain = os.environ.get("ROS_DOMAIN_ID") or "0"
+    if not hold_domain_lock(domain, "qualify"):
+        print(f"amb-bench qualify: refused: another amb-bench qualify is measuring the bench on ROS_DOMAIN_ID={domain} "
+              f"(their excitations would replace each other); wait for it to finish", file=sys.stderr)
+        return 3
     try:
         result = hil_qualify(params, options, timeout=args.timeout, log=log)
+    except KeyboardInterrupt:
+        print("amb-bench qualify: interrupted: the excitation was stopped, the bench keeps running; nothing written",
+              file=sys.stderr)
+        return 130
     except ExcitationError as exc:
         print(f"amb-bench qualify: {exc}", file=sys.stderr)
         return 2
@@ -608,7 +631,7 @@ def cmd_qualify(args) -> int:
         print(f"amb-bench qualify: {exc}", file=sys.stderr)
         return 3
     print("HIL: zone " + result.zone + " (" + ", ".join(
-        f"{a} {'unstable' if not c.stable else format(c.peak, '.3f')}" for a, c in result.sensitivity.items())
+        f"{a} {c.summary}" for a, c in result.sensitivity.items())
         + f"); orbit zone {result.orbit.get('zone')}; {result.wall_s:.1f} s wall")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -23,8 +23,9 @@ def restored():
 def test_the_power_comes_back_to_a_rotor_that_has_rubbed(restored):
     """Every phase: the rotor reached a catcher bearing (under gravity it falls the ~0.1 mm
     clearance in sqrt(2 c / g) = 4.5 ms; with its orbit and the unbalance, within 10 ms), rubbed
-    for rub_s from that first contact (to the sample), touched during it, and the power-off time is
-    fall + rub. Before the fix the power came back 10 ms after the cut with the journal in flight
+    for rub_s from that first contact, touched during it, a journal touches when the power comes
+    back (the next impact after rub_s: a bouncing rotor is in flight between impacts), and the
+    power-off time is fall + rub. Before the fix the power came back 10 ms after the cut with the journal in flight
     (82 um, no contact at all)."""
     params, options, tr, ts = restored
     c = params.radial_clearance
@@ -33,7 +34,8 @@ def test_the_power_comes_back_to_a_rotor_that_has_rubbed(restored):
     for phase in tr.phases:
         st = phase["at_power_on"]
         assert st["first_contact_s"] is not None and 0.0 < st["first_contact_s"] < 2 * fall + 0.005, st
-        assert st["rub_s"] == pytest.approx(options.rub_s, abs=ts)
+        assert options.rub_s - ts / 2 <= st["rub_s"] <= options.rub_s + 0.1   # then the next contact
+        assert any(st["touching_at_power_on"].values()), st                   # in contact, not in flight
         assert st["power_off_s"] == pytest.approx(st["first_contact_s"] + st["rub_s"], abs=ts)
         assert 0.05 < st["contact_share_while_rubbing"] <= 1.0, st
         assert 0.9 < st["journal_radius_fraction_of_clearance"] < 1.2, st     # on (or pressed into) a race

@@ -52,3 +52,25 @@ def test_a_second_amb_bench_up_is_refused_while_the_first_is_still_starting(doma
         assert "refused" not in line, line
     finally:
         _stop(again)
+
+
+def test_a_second_amb_bench_qualify_on_a_domain_is_refused_in_one_line(domain):
+    """Outside tester: two `amb-bench qualify` at once replaced each other's excitation and one of
+    them waited forever. The first holds the domain's qualification lock (here a process that takes
+    it as amb-bench qualify does and waits); the second is refused at once, exit 3, one line, before
+    it touches the bench (none runs on this domain)."""
+    env = {**os.environ, **domain.env()}
+    holder = subprocess.Popen([sys.executable, "-c", "import os, sys\nfrom sim_node.graph_client import hold_domain_lock\n"
+                               "assert hold_domain_lock(os.environ['ROS_DOMAIN_ID'], 'qualify')\nprint('held', flush=True)\n"
+                               "sys.stdin.read()"], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        run = subprocess.run([sys.executable, "-m", "sim_node.bringup", "qualify", "--channels", "x1", "--timeout", "5"],
+                             env=env, capture_output=True, text=True, timeout=STARTUP_S)
+        lines = run.stderr.strip().splitlines()
+        assert run.returncode == 3, run.stderr
+        assert len(lines) == 1 and lines[0].startswith(
+            f"amb-bench qualify: refused: another amb-bench qualify is measuring the bench on "
+            f"ROS_DOMAIN_ID={domain.id}"), lines
+    finally:
+        holder.communicate("")
