@@ -106,3 +106,19 @@ def test_the_examples_of_the_help_are_accepted_with_the_default_parameters(tmp_p
         args += ["--fit", fit]
     r = run([*args, "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "1"], tmp_path)
     assert r.returncode == 3, (fits, r.returncode, r.stderr)
+
+
+def test_bad_input_is_refused_before_the_work_is_even_imported(tmp_path):
+    """"Before any work" includes loading it: a refusal must not import the plant library (numba),
+    dask, scipy or matplotlib (they took 5-20 s of each refusal on a loaded CI machine). Checked
+    on the modules the process holds, not on a time."""
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump({"figures": {"t_bi_s": {"value": 0.04}}}))
+    code = ("import sys; from amb_daq.calibrate.cli import main\n"
+            f"rc = main([{str(p)!r}, '--fit', 'contact.mu_dynamic=0.05:0.2', '--out', {str(tmp_path / 'out')!r}])\n"
+            "heavy = sorted(m for m in ('numba', 'distributed', 'scipy', 'matplotlib', 'rosbags', 'amb_plant')"
+            " if m in sys.modules)\n"
+            "print(rc, heavy)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.stdout.split("\n")[0] == "2 []", (r.stdout, r.stderr)
+    assert not (tmp_path / "out").exists()

@@ -20,13 +20,11 @@ import signal
 import sys
 from pathlib import Path
 
-from amb_params import ParameterError
-from amb_plant.campaign.engine import Engine, EngineError
-from amb_plant.campaign.task import resolve_parameters
+# only light modules here: the input is checked with these, in well under a second, before the
+# plant library (numba), dask, scipy and matplotlib are imported (in main, after the checks)
+from amb_params import ParameterError, load_parameters
 
-from . import report
-from .fit import FitKey
-from .run import CalibrationError, calibrate
+from .spec import FitKey
 from .targets import CATCHERS, MAX_AFTER_DROP_S, MIN_AFTER_DROP_S, TargetsError, load_source
 
 PROG = "amb-calibrate"
@@ -80,6 +78,18 @@ def parse_fit(text: str) -> FitKey:
     return FitKey(key.strip(), low, high)
 
 
+def _tree(params_file, overrides) -> dict:
+    """The parameter tree as plain dicts (raises the loader's ParameterError for a bad override),
+    as amb_plant.campaign.task.resolve_parameters gives it, without importing the plant library."""
+    def plain(node):
+        if isinstance(node, dict) or hasattr(node, "items"):
+            return {k: plain(v) for k, v in node.items()}
+        if isinstance(node, (list, tuple)):
+            return [plain(v) for v in node]
+        return node
+    return plain(load_parameters(params_file, overrides).raw)
+
+
 def check_keys(keys, params_file=None) -> None:
     """Every key a numeric paper.yaml key, every corner of the search box accepted by the loader."""
     seen = set()
@@ -87,14 +97,14 @@ def check_keys(keys, params_file=None) -> None:
         if k.key in seen:
             raise InputError(f"--fit {k.key} is given twice")
         seen.add(k.key)
-    base, _ = resolve_parameters(params_file, {})
+    base = _tree(params_file, {})
     for k in keys:
         node = base
         for part in k.key.split("."):
             node = node.get(part) if isinstance(node, dict) else None
         if node is None:
             try:
-                resolve_parameters(params_file, {k.key: k.low})
+                _tree(params_file, {k.key: k.low})
             except ParameterError as exc:
                 raise InputError(f"--fit {k.key}: {exc}") from None
             raise InputError(f"--fit {k.key} is not a paper.yaml key")
@@ -103,7 +113,7 @@ def check_keys(keys, params_file=None) -> None:
     for corner in itertools.product(*[(k.low, k.high) for k in keys]):
         over = {k.key: v for k, v in zip(keys, corner)}
         try:
-            resolve_parameters(params_file, over)
+            _tree(params_file, over)
         except ParameterError as exc:
             raise InputError(f"--fit: the search box corner {over} is refused: {exc}") from None
 
@@ -167,6 +177,15 @@ def main(argv=None) -> int:
         return 2
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
+    try:
+        # the work's modules, once the input is accepted (a second or more: numba's cache, dask)
+        from amb_plant.campaign.engine import Engine, EngineError
+
+        from . import report
+        from .run import CalibrationError, calibrate
+    except KeyboardInterrupt:
+        _say("interrupted: nothing written")
+        return 130
     seeds = list(range(1, args.seeds + 1))
     _say(f"{len(targets.figures)} figures from {args.source} ({', '.join(targets.figures)}); fitting "
          f"{', '.join(k.key for k in keys)}; {(args.rounds * args.points + 1) * len(seeds)} drops of {after:g} s")

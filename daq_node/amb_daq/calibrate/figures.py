@@ -35,15 +35,7 @@ import numpy as np
 from ..bagread import DISPLACEMENT_TOPIC, EVENTS_TOPIC, SPEED_TOPIC, TEMPERATURE_PREFIX, RunData, load_run
 from ..params import load_instruments
 from ..report import CB, _cb_extrapolation, run_metrics
-
-#: figure name -> (key of amb_daq.metrics.instrument_metrics, label, unit, scale for display)
-FIGURES = {
-    "t_bi_s": ("inner_race_spin_up_s", "inner-race spin-up time t_bi", "s", 1.0),
-    "t_bo_s": ("intermediate_race_spin_up_s", "intermediate-race spin-up time t_bo", "s", 1.0),
-    "speed_ratio": ("intermediate_to_inner_speed_ratio", "intermediate/inner race speed ratio", "", 1.0),
-    "temperature_rise_K": ("max_temperature_rise_K", "max inner-race temperature rise (IR)", "K", 1.0),
-    "peak_journal_radius_m": ("peak_journal_radius_m", "peak journal radius at the CB (probes)", "um", 1e6),
-}
+from .spec import FIGURES  # noqa: F401  (re-exported: the figures' table)
 
 #: the only events of a recording a rig knows itself: its own power cut and restore commands
 RIG_EVENT_KINDS = ("power_cut", "restore")

@@ -45,24 +45,11 @@ import numpy as np
 from scipy import optimize
 from scipy.stats import qmc
 
+from .spec import FitKey  # noqa: F401  (re-exported: one fitted parameter)
+
 #: sqrt(pi/2) sigma / sqrt(n) = the standard error of a median (normal sample)
 MEDIAN_SE = math.sqrt(math.pi / 2)
 SEARCH_POINTS = 512         # per parameter doubling (fit_once): the surfaces are cheap polynomials
-
-
-@dataclass(frozen=True)
-class FitKey:
-    """One fitted parameter: a paper.yaml key and its search range [low, high] (file units)."""
-
-    key: str
-    low: float
-    high: float
-
-    def to_unit(self, v):
-        return (np.asarray(v, dtype=float) - self.low) / (self.high - self.low)
-
-    def from_unit(self, u):
-        return self.low + np.asarray(u, dtype=float) * (self.high - self.low)
 
 
 def sobol_points(n: int, d: int, box, seed: int) -> np.ndarray:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from .figures import FIGURES, RecordingError, bag_figures, recording_instruments, recording_length_s, traces
+from .spec import FIGURES
 
 TARGET_KEYS = ("catcher", "after_drop_s", "figures")
 CATCHERS = ("ddcb", "sdcb")
@@ -104,6 +104,9 @@ def load_targets_file(path: Path) -> Targets:
 
 
 def load_bag_targets(path: Path) -> Targets:
+    # here, not at the top: the bag reader (rosbags) and amb-analyze's metrics are needed for a
+    # bag only, and a targets file is then checked without loading them (cli.py)
+    from .figures import RecordingError, bag_figures, recording_instruments, recording_length_s, traces
     try:
         figs, run = bag_figures(path)
     except RecordingError as exc:
