@@ -1,6 +1,6 @@
 """Shared fixtures and the run's machinery. Tests run from the repo root with the packages
 installed by `make setup`; `make test` runs them on two pytest-xdist workers (``-n 2 --dist
-loadscope``: a module's tests stay on one worker, so a module fixture - the soak's ten cycles, a
+loadscope``: a module's tests stay on one worker, so a module fixture - the soak's six cycles, a
 dask cluster, a bench - is built once, not once per worker).
 
 What two workers (or two runs) must not share is kept apart here and in the suites' helpers:

@@ -1,4 +1,4 @@
-"""Soak: ten drop-restore cycles in one bring-up (sim_node + controller_node + daq_node).
+"""Soak: six drop-restore cycles in one bring-up (sim_node + controller_node + daq_node).
 
 One module-scoped run, judged by several tests: one cut and one bag per cycle; the resident memory
 of each node does not grow from cycle to cycle beyond noise; every bag reads back with the counts of
@@ -6,6 +6,12 @@ its metadata and holds every message the plant published in its window (checked 
 independent subscriber); the lockstep sequence has no missing sample at the plant; every bag holds
 every lockstep sample of its window (/amb/truth/loop, equal to what the plant published) and every
 event.
+
+Six cycles, not ten (the module ran 136 s alone on CI, the other worker idle): every per-cycle
+check (one cut, one restore, one bag, every sample and event of its window) is made on each
+cycle as before, and the bag's window (PRE, POST) is unchanged, so a leak of one bag's messages per
+cycle is as large as it was. What six cycles cost is the memory trend's margin, see
+SLOPE_MIB_PER_CYCLE.
 """
 from __future__ import annotations
 
@@ -21,7 +27,7 @@ from amb_plant.truth import TRUTH_COLUMNS
 from _faults import (Domain, Observer, RecordingWatch, deserialize, metadata_counts, read_bag_raw, rss_mib,
                      start)
 
-CYCLES = 10
+CYCLES = 6
 PRE, POST = 0.005, 0.03             # s of sim time around each cut in each bag
 # s of sim time a bag stays open past its window (and the ring keeps beyond PRE) for late topics.
 # daq_node's default, 0.1 s, covers a power_cut that reaches it ~45 ms late after a controller
@@ -33,10 +39,16 @@ PRE, POST = 0.005, 0.03             # s of sim time around each cut in each bag
 SLACK = 0.02
 NODES = ("sim_node", "controller_node", "daq_node")
 C = {n: i for i, n in enumerate(TRUTH_COLUMNS)}
-# memory, judged on cycles 2-10: a leak of the order of one bag's messages (~1-2 MiB per cycle)
-# must show. Observed here: sim_node +0.1, controller_node +0.2, daq_node +0.24 MiB/cycle; the
-# daq_node's is glibc heap retention (its live Python and malloc bytes grow ~5 KiB/cycle over 20
-# cycles; docs/FAULTS.md, soak)
+# memory, judged on the 5 RSS samples from cycle 2 on (before the cuts of cycles 2-5 and after the
+# last): a leak of the order of one bag's messages (~1-2 MiB per cycle; a bag is 1.1-1.2 MiB on
+# disk, compressed) must show. Observed over 10 cycles: sim_node +0.1, controller_node +0.2,
+# daq_node +0.24 MiB/cycle; the daq_node's is glibc heap retention in steps (its live Python and
+# malloc bytes grow ~5 KiB/cycle over 20 cycles; docs/FAULTS.md, soak). Over 5 samples one step of
+# S weighs at most 0.3 S in the least-squares slope (0.17 S over 9): a 6-cycle run (load average
+# 8.5 on 2 cores) gave daq_node 0.38 MiB/cycle with a 1.4 MiB step between its 1st and 2nd sample
+# (sim_node 0.03, controller_node 0.03); two such steps in four cycles would give 0.7. A leak of
+# 1 MiB/cycle or more fails at the same bound as before; the margin left for the allocator's steps
+# is smaller than over ten cycles.
 SLOPE_MIB_PER_CYCLE = 1.0
 RATE = 1e5                          # Hz, the bench's control sample rate (config/bench.yaml via paper.yaml)
 SPREAD_MIB = 8.0
