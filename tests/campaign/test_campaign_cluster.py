@@ -18,9 +18,10 @@ from amb_plant.campaign.cli import main
 from conftest import BIN, SMALL, assert_rows_match_reference, read_rows, run_cmd, write_spec
 
 
-def _stop(proc):
+def _stop(proc, signalled=False):
     if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+        if not signalled:
+            proc.send_signal(signal.SIGINT)
         try:
             proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
@@ -57,8 +58,13 @@ def cluster(tmp_path_factory):
     finally:
         if client is not None:
             client.close()
+        # the workers first, both told at once and then waited for (their graceful stops overlap
+        # instead of taking their turns), then the scheduler
+        for p in procs[1:]:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
         for p in reversed(procs):
-            _stop(p)
+            _stop(p, signalled=p is not procs[0])
         for f in logs:
             f.close()
 
@@ -135,13 +141,17 @@ def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, 
 def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_path, how):
     """Ctrl-C (SIGINT: exit 130, compacts) or a crash (SIGKILL: nothing cleaned up) once the
     first drop is on disk: every finished drop is a whole row, and the same command then runs
-    only the others; one row per drop in the end. Forty short drops on two workers (~0.1 s each
-    once compiled): when the first is written, ~2 s of work is left, so the signal, sent within
-    20 ms, lands while the campaign runs. With five (and then eight), the first results of a cold
-    worker came in a burst after its numba compile and the campaign finished before the signal:
-    the claim was then skipped (later: failed), not checked."""
+    only the others; one row per drop in the end. Sixteen short drops on two workers: each is
+    ~0.5-1.1 s once compiled (amb-drop --after-drop 0.05: the levitated start before the cut
+    0.95 s, the 0.05 s drop 0.13 s, at load average ~10 on 2 cores), so when the first is written
+    >= 14 drops, 3.5-8 s of work, are left and the signal, sent within 20 ms, lands while the
+    campaign runs. Forty were run when a drop was taken as ~0.1 s (~2 s left after the first;
+    the rerun of the other 39 made each case ~50-100 s); with five (and then eight), the first
+    results of a cold worker came in a burst after its numba compile and the campaign finished
+    before the signal: the claim was then skipped (later: failed), not checked. Sixteen is twice
+    that eight, and a campaign that ends first still fails below (returncode 0)."""
     address, client = cluster
-    seeds = list(range(10, 50))
+    seeds = list(range(10, 26))
     spec = write_spec(tmp_path / "c.yaml", {"catcher": "sdcb", "seeds": seeds, "after_drop_s": 0.05})
     out = tmp_path / "out"
     cmd = [str(BIN / "amb-campaign"), "run", str(spec), "--out", str(out), "--scheduler", address, "--quiet"]
