@@ -28,13 +28,12 @@ def test_colcon_build_then_test(tmp_path, domain):
     # the packages' own tests run on a domain of the locked pool (not one the other worker holds)
     env = {**os.environ, **domain.env()}
     log = ["--log-base", str(tmp_path / "log")]
-    listed = subprocess.run([colcon, *log, "list", "--names-only"], cwd=WS, capture_output=True, text=True, env=env)
-    assert listed.returncode == 0, listed.stderr
-    assert {"amb_common", "sim_node", "controller_node", "daq_node"} <= set(listed.stdout.split()), \
-        "symlinks in src/ followed"
+    # one listing (a colcon start-up is 1.5-2.5 s): the topological one names every package too
     ordered = subprocess.run([colcon, *log, "list", "--names-only", "--topological-order"], cwd=WS,
                              capture_output=True, text=True, env=env)
     assert ordered.returncode == 0, ordered.stderr
+    assert {"amb_common", "sim_node", "controller_node", "daq_node"} <= set(ordered.stdout.split()), \
+        "symlinks in src/ followed"
     assert ordered.stdout.split() == ["amb_common", "controller_node", "sim_node", "daq_node"], \
         "colcon orders the packages by their package.xml dependencies (a DAG)"
     build = subprocess.run([colcon, *log, "build", *bases], cwd=WS, capture_output=True, text=True, env=env,
