@@ -42,6 +42,16 @@ def bag(tmp_path_factory):
     return Path(record_drop(result, d, catcher="ddcb", pre_trigger=0.05))
 
 
+@pytest.fixture(scope="module")
+def analyzed(bag, tmp_path_factory):
+    """The bag's DAQ figures as the user's amb-analyze reports them (run once: both routes read them)."""
+    out = tmp_path_factory.mktemp("analyze")
+    r = subprocess.run([str(BIN / "amb-analyze"), str(bag), "--out", str(out)], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    return json.loads((out / "summary.json").read_text())["runs"][0]["daq"]
+
+
 def _calibrate(source, out):
     r = subprocess.run([str(BIN / "amb-calibrate"), str(source), "--fit",
                         f"contact.mu_dynamic={SEARCH[0]}:{SEARCH[1]}", "--out", str(out), *SMALL],
@@ -60,18 +70,14 @@ def test_the_reader_gives_no_truth(bag):
 @pytest.mark.xfail(strict=False, reason="known defect: in a clean-clone run the 95 % interval missed the hidden "
                    "mu_dynamic 0.14 by 0.0018 / 0.0004 (lower ends 0.1418, 0.1403); coverage of the bag and "
                    "targets routes is open (issue 20)")
-def test_bag_route_covers_the_hidden_value(bag, tmp_path):
+def test_bag_route_covers_the_hidden_value(bag, analyzed, tmp_path):
     cal = _calibrate(bag, tmp_path / "cal")
     lo, hi = cal["fitted"]["contact.mu_dynamic"]["ci95"]
     assert lo <= MU_HIDDEN <= hi, (cal["fitted"], cal["misfit"])
     assert hi - lo < SEARCH[1] - SEARCH[0], cal["fitted"]
     assert cal["drops"] == (4 + 1) * 3
     # the recording's figures are those amb-analyze reads from the bag's DAQ channels
-    out = tmp_path / "analyze"
-    r = subprocess.run([str(BIN / "amb-analyze"), str(bag), "--out", str(out)], capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    daq = json.loads((out / "summary.json").read_text())["runs"][0]["daq"]
+    daq = analyzed
     assert cal["misfit"]["t_bi_s"]["target"] == pytest.approx(daq["inner_race_spin_up_s"], rel=1e-12)
     assert cal["misfit"]["speed_ratio"]["target"] == pytest.approx(daq["intermediate_to_inner_speed_ratio"],
                                                                     rel=1e-12)
@@ -83,12 +89,8 @@ def test_bag_route_covers_the_hidden_value(bag, tmp_path):
 @pytest.mark.xfail(strict=False, reason="known defect: in a clean-clone run the 95 % interval missed the hidden "
                    "mu_dynamic 0.14 by 0.0018 / 0.0004 (lower ends 0.1418, 0.1403); coverage of the bag and "
                    "targets routes is open (issue 20)")
-def test_targets_route_recovers_the_known_run(bag, tmp_path):
-    out = tmp_path / "analyze"
-    r = subprocess.run([str(BIN / "amb-analyze"), str(bag), "--out", str(out)], capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    daq = json.loads((out / "summary.json").read_text())["runs"][0]["daq"]
+def test_targets_route_recovers_the_known_run(analyzed, tmp_path):
+    daq = analyzed
     figures = {"t_bi_s": daq["inner_race_spin_up_s"], "t_bo_s": daq["intermediate_race_spin_up_s"],
                "speed_ratio": daq["intermediate_to_inner_speed_ratio"]}
     targets = tmp_path / "targets.yaml"
