@@ -16,7 +16,17 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
+# One BLAS thread per process, before anything loads numpy (set here, it reaches the xdist workers,
+# the warm-up and every command a test starts; a value of your own is kept). Two workers share the
+# two cores, and OpenBLAS's own pool (a thread per core, spinning between calls) then fights them
+# for the CPU around every small solve: the fit-statistics test (2440 bootstrap fits, each a few
+# lstsq of 8 points by 3 terms and an L-BFGS-B) took 20-21 s with it and 9-10.5 s with one thread,
+# alternated runs at load average 6-7 (amb-calibrate, which the calibration tests run, fits the same
+# way in its driver). Numba's compiled plant does not call BLAS: the physics suite took 120 s either way.
+# Dask's nanny gives its workers the same setting (distributed's pre-spawn-environ).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
 
 # the DDS helpers (tests/ros/_graph.py) serve the ROS and the fault suites; _run_lock is here
 sys.path.insert(0, str(Path(__file__).parent / "ros"))
