@@ -159,9 +159,8 @@ def main(argv=None) -> int:
     try:
         # the work's modules, once the input is accepted (a second or more: numba's cache, dask)
         from amb_plant.campaign.engine import Engine, EngineError
-
-        from . import report
-        from .run import CalibrationError, calibrate
+        from . import report                                    # matplotlib: after the input checks
+        from .run import CalibrationError, calibrate            # the plant library: after the input checks
     except KeyboardInterrupt:
         _say("interrupted: nothing written")
         return 130
