@@ -267,12 +267,19 @@ class ChannelResult:
         periods (the peak may then be under-read: measure with more settle periods)."""
         if not self.stable:
             return "not measured" if self.reason.startswith("not measured") else "unstable"
-        return f"{self.peak:.3f}" + (" UNSETTLED" if self.repeatability > REPEATABILITY_LIMIT else "")
+        return f"{self.peak:.3f}" + ("" if self.settled else " UNSETTLED")
+
+    @property
+    def settled(self) -> bool:
+        """Whether every line repeated within REPEATABILITY_LIMIT over the last two periods (an
+        unsettled peak may be under-read: the zone is then not to be trusted as a pass)."""
+        return self.repeatability <= REPEATABILITY_LIMIT
 
     def describe_peak(self) -> str:
         """One line: the peak, its frequency, the resolution there, and the harmonic flag."""
         text = (f"peak |G_s| = {self.peak:.3f} ({20 * math.log10(self.peak):.2f} dB) at {self.peak_hz:.4g} Hz, "
-                f"zone {self.zone} (lines every {self.resolution_hz:.4g} Hz")
+                f"zone {self.zone}{'' if self.settled else ' UNSETTLED (the peak may be under-read)'} "
+                f"(lines every {self.resolution_hz:.4g} Hz")
         if self.zoom_f_hz.size:
             text += f", zoomed around {self.zoom_center_hz:.4g} Hz: nearest line {self.peak_resolution_hz:.3g} Hz away"
         text += ")"
@@ -289,6 +296,7 @@ class ChannelResult:
                 "peak_hz": self.peak_hz if stable else None, "zone": self.zone, "stable": stable,
                 "reason": self.reason, "excitation_peak_V": self.amplitude_V,
                 "max_orbit_radius_m": self.max_radius_m, "repeatability": self.repeatability,
+                "settled": self.settled,
                 "lines": int(self.f_hz.size), "resolution_hz": self.resolution_hz,
                 "zoom_center_hz": self.zoom_center_hz, "zoom_lines_hz": self.zoom_f_hz.tolist(),
                 "peak_resolution_hz": self.peak_resolution_hz if stable else None,
