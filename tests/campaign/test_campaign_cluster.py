@@ -138,7 +138,7 @@ def test_a_worker_killed_during_a_task_leaves_exactly_one_row_per_drop(cluster, 
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "crash"])
-def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_path, how):
+def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_path, how, capsys):
     """Ctrl-C (SIGINT: exit 130, compacts) or a crash (SIGKILL: nothing cleaned up) once the
     first drop is on disk: every finished drop is a whole row, and the same command then runs
     only the others; one row per drop in the end. Sixteen short drops on two workers: each is
@@ -170,11 +170,15 @@ def test_an_interrupted_or_killed_driver_loses_no_finished_drop(cluster, tmp_pat
     if how == "ctrl-c":
         assert driver.returncode == 130, err
         assert "Run the same command again to go on." in err
-    status = run_cmd(["amb-campaign", "status", out])
-    done = int(status.stdout.split("done:")[1].split()[0])
-    assert 1 <= done < len(seeds), status.stdout
+    # status in this process, as the killed-worker test asks it (the command's own process start,
+    # 5-8 s here, is the local campaign test's: test_campaign_local.py::test_status_counts_the_drops)
+    capsys.readouterr()
+    assert main(["status", str(out)]) == 0
+    status = capsys.readouterr().out
+    done = int(status.split("done:")[1].split()[0])
+    assert 1 <= done < len(seeds), status
     if how == "crash":
-        assert "no driver running" in status.stdout
+        assert "no driver running" in status
     run = run_cmd(["amb-campaign", "run", spec, "--out", out, "--scheduler", address, "--quiet"])
     assert run.returncode == 0, run.stderr
     assert f"{done} done, {len(seeds) - done} to run" in run.stderr
