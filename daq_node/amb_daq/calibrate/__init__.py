@@ -1,5 +1,6 @@
 """amb-calibrate: which parameter values make the model match a recorded drop or target figures.
 
+    spec.py     the figure names and FitKey: light, for the CLI's input checks before any work
     figures.py  the figures both sides are measured by: amb-analyze's DAQ analysis of a bag's DAQ
                 channels (never its truth topics) or of a model drop through the same instruments
     targets.py  SOURCE: a bag directory (its figures) or a YAML of target figures with sigma
