@@ -180,7 +180,6 @@ def main(argv=None) -> int:
     try:
         # the work's modules, once the input is accepted (a second or more: numba's cache, dask)
         from amb_plant.campaign.engine import Engine, EngineError
-
         from . import report
         from .run import CalibrationError, calibrate
     except KeyboardInterrupt:
