@@ -6,6 +6,7 @@ copied): the ROS tests and these tests then never share a ROS_DOMAIN_ID on one m
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -194,9 +195,17 @@ def read_bag_raw(bag) -> tuple[dict, dict]:
     return msgs, meta
 
 
-def deserialize(raw, msgtype):
+@functools.lru_cache(maxsize=1)
+def _typestore():
+    """rosbags' Jazzy typestore, built once: get_typestore builds a new one on every call (~20 ms
+    here), which made the window check of a 0.25 s demo bag (512 truth and loop batches) take 12 s
+    instead of 0.4 s."""
     from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(raw, msgtype)
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def deserialize(raw, msgtype):
+    return _typestore().deserialize_cdr(raw, msgtype)
 
 
 def loop_index(raw: bytes) -> int:
