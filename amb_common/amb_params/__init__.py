@@ -219,11 +219,24 @@ class Parameters:
         printed = self.cb[layer].clearance_printed
         return 0.5 * printed if self.cb.clearance_is_diametral else printed
 
+    def raw_tree(self) -> dict:
+        """A plain-dict deep copy of ``raw`` (the YAML values, units in the keys)."""
+        return plain_tree(self.raw)
+
     def with_overrides(self, overrides: Mapping[str, Any]) -> "Parameters":
         """A copy with more dotted overrides applied (YAML keys and units)."""
         merged = dict(self.overrides)
         merged.update(overrides)
         return load_parameters(self.source, merged)
+
+
+def plain_tree(tree):
+    """A plain-dict (and list) deep copy of a read-only parameter tree."""
+    if isinstance(tree, Mapping):
+        return {k: plain_tree(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [plain_tree(v) for v in tree]
+    return tree
 
 
 def _lookup(tree: Mapping, dotted: str, source: str):

@@ -648,12 +648,17 @@ def test_live_view_binds_loopback_and_refuses_another_address_unless_opened(doma
                 with pytest.raises(InvalidStatus):      # the protocol's old name alone: refused (HTTP 400)
                     FoxgloveClient(port, timeout=5, subprotocols=["foxglove.websocket.v1"])
         finally:
-            if client is not None:
-                client.close()
-            proc.send_signal(signal.SIGINT)
-            out = proc.communicate(timeout=30)[0]
+            out = _stop(proc, client)
         assert proc.returncode == 0, out
         assert ("OPEN to other machines" in out) == (expected == "0.0.0.0"), out
+
+
+def _stop(proc, client) -> str:
+    """Close the app's connection (if any), Ctrl-C the bridge, and return its output."""
+    if client is not None:
+        client.close()
+    proc.send_signal(signal.SIGINT)
+    return proc.communicate(timeout=30)[0]
 
 
 def _node_call(observer, srv_type, service, request):
@@ -733,10 +738,7 @@ def test_parameters_of_the_nodes_through_the_protocol(domain, observer, start_be
                                                    for p in m["parameters"]) for m in client.of_op("parameterValues"))
         client.wait(pushed, 60, "kp = 4.0 set on the ROS side pushed to the subscribed client")
     finally:
-        if client is not None:
-            client.close()
-        proc.send_signal(signal.SIGINT)
-        out = proc.communicate(timeout=30)[0]
+        out = _stop(proc, client)
     assert proc.returncode == 0, out
 
 
@@ -766,8 +768,5 @@ def test_the_bridge_serves_its_own_parameters_while_idle(domain, observer):
         got = client.parameters_request("getParameters", "rate", parameterNames=[f"{node}.max_rate_hz"])
         assert got[f"{node}.max_rate_hz"]["value"] == 20.0
     finally:
-        if client is not None:
-            client.close()
-        proc.send_signal(signal.SIGINT)
-        out = proc.communicate(timeout=30)[0]
+        out = _stop(proc, client)
     assert proc.returncode == 0, out

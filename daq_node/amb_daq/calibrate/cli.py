@@ -60,13 +60,7 @@ def parse_fit(text: str) -> FitKey:
 def _tree(params_file, overrides) -> dict:
     """The parameter tree as plain dicts (raises the loader's ParameterError for a bad override),
     as amb_plant.campaign.task.resolve_parameters gives it, without importing the plant library."""
-    def plain(node):
-        if isinstance(node, dict) or hasattr(node, "items"):
-            return {k: plain(v) for k, v in node.items()}
-        if isinstance(node, (list, tuple)):
-            return [plain(v) for v in node]
-        return node
-    return plain(load_parameters(params_file, overrides).raw)
+    return load_parameters(params_file, overrides).raw_tree()
 
 
 def check_keys(keys, params_file=None) -> None:

@@ -94,15 +94,6 @@ def canonical_hash(obj) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def plain(tree):
-    """A plain-dict deep copy of a (read-only) parameter tree."""
-    if isinstance(tree, dict) or hasattr(tree, "items"):
-        return {k: plain(v) for k, v in tree.items()}
-    if isinstance(tree, (list, tuple)):
-        return [plain(v) for v in tree]
-    return tree
-
-
 @dataclass(frozen=True)
 class DropTask:
     """One drop of a campaign (module docstring). ``point``: the coordinates as (key, value)
@@ -131,7 +122,7 @@ def resolve_parameters(params_file, overrides):
     """(tree, hash) of the parameters ``load_parameters(params_file, overrides)`` gives; raises
     the loader's ParameterError (key, value, accepted range) for a bad override."""
     params = load_parameters(params_file, overrides)
-    tree = plain(params.raw)
+    tree = params.raw_tree()
     return tree, canonical_hash(tree)
 
 
