@@ -42,6 +42,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from .bagmeta import (AMB_METADATA, INFINITE, METADATA_VERSION, ROS_DISTRO, TopicInfo,  # noqa: F401 (re-exported)
                       bag_metadata, dump_yaml, qos_profile, write_metadata_yaml)
+from .bagcheck import hold_recording_lock, release_recording_lock
 from .repair import repair_bag
 
 
@@ -92,6 +93,7 @@ class BagWriter:
         except OSError as exc:
             raise BagError(f"cannot create bag directory {self.dir}: {exc.strerror}") from None
         self.path = self.dir / f"{self.name}_0.mcap"
+        self._lock = hold_recording_lock(self.dir)          # amb-analyze / amb-bag-repair: "being recorded"
         # disk space set aside for the summary and metadata.yaml: released when a write fails,
         # so a bag that filled the disk can still be finished (salvaged) in place
         self._reserve = self.dir / ".space_reserve"
@@ -102,6 +104,7 @@ class BagWriter:
             self._file = open(self.path, "wb")
         except OSError as exc:
             self.release_reserve()
+            release_recording_lock(self.dir, self._lock)
             raise BagError(f"cannot create {self.path}: {exc.strerror}") from None
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
         if compression not in comp:
@@ -242,6 +245,7 @@ class BagWriter:
         self.closed = True
         self.release_reserve()
         write_metadata_yaml(self.dir, info)
+        release_recording_lock(self.dir, self._lock)
         return info
 
     def release_reserve(self):
@@ -269,6 +273,7 @@ class BagWriter:
         except (OSError, ValueError):
             pass
         self.release_reserve()
+        release_recording_lock(self.dir, self._lock)
 
 
 # --------------------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ metadata.yaml is refused with one line saying what to do, and nothing is created
 """
 from __future__ import annotations
 
+import fcntl
 from pathlib import Path
 
 import yaml
@@ -25,6 +26,42 @@ def mcap_file(bag_dir: Path) -> Path:
     if len(files) != 1:
         raise FileNotFoundError(f"{bag_dir}: expected one .mcap file, found {len(files)}")
     return files[0]
+
+
+#: a file a live recorder holds locked (flock) in its bag directory; the kernel drops the lock when
+#: the recorder's process ends however it ends, so a lock that can be taken is a killed recorder's
+RECORDING_LOCK = ".recording"
+
+
+def hold_recording_lock(bag_dir: Path):
+    """Lock ``bag_dir``'s RECORDING_LOCK for this process (the open file; close it to release)."""
+    f = open(Path(bag_dir) / RECORDING_LOCK, "w")
+    fcntl.flock(f, fcntl.LOCK_EX)
+    return f
+
+
+def release_recording_lock(bag_dir: Path, lock) -> None:
+    """Remove the lock file, then release it (a reader never sees a released lock of a live bag)."""
+    try:
+        (Path(bag_dir) / RECORDING_LOCK).unlink()
+    except OSError:
+        pass
+    lock.close()
+
+
+def being_recorded(bag_dir: Path) -> bool:
+    """Whether a live recorder holds ``bag_dir``'s RECORDING_LOCK."""
+    path = Path(bag_dir) / RECORDING_LOCK
+    if not path.exists():
+        return False
+    try:
+        with open(path, "r") as f:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    return False
 
 
 def starts_as_mcap(path: Path) -> bool:
@@ -53,6 +90,9 @@ def repairable_reason(bag_dir) -> str | None:
         return f"{p} does not exist (a bag directory bags/<run> is expected)"
     if not p.is_dir():
         return f"{p} is not a directory (a bag directory bags/<run> is expected)"
+    if being_recorded(p):
+        return (f"{p} is being recorded (its recorder is running): wait until the recording ends "
+                f"(/daq/recording says recording: false)")
     try:
         mcap = mcap_file(p)
     except FileNotFoundError as exc:

@@ -49,13 +49,14 @@ class TopicInfo:
 
 
 def bag_metadata(name: str, topics: list[TopicInfo], start_ns: int, end_ns: int,
-                 custom_data: dict | None) -> dict:
-    """The rosbag2_bagfile_information mapping (metadata.yaml v9) of a one-file MCAP bag."""
+                 custom_data: dict | None, file_name: str | None = None) -> dict:
+    """The rosbag2_bagfile_information mapping (metadata.yaml v9) of a one-file MCAP bag
+    (``file_name``: the MCAP file's name, default ``<name>_0.mcap``)."""
     count = sum(t.count for t in topics)
     if count == 0:
         start_ns = end_ns = 0
     duration = max(0, end_ns - start_ns)
-    fname = f"{name}_0.mcap"
+    fname = file_name or f"{name}_0.mcap"
     return {
         "version": METADATA_VERSION,
         "storage_identifier": "mcap",

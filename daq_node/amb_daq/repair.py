@@ -39,7 +39,7 @@ from mcap.stream_reader import get_chunk_data_stream
 
 from amb_params import cli_types
 
-from .bagcheck import MAGIC, repairable_reason
+from .bagcheck import MAGIC, RECORDING_LOCK, repairable_reason
 from .bagcheck import mcap_file as _mcap_file
 from .bagcheck import mcap_is_complete as _is_complete
 from .bagmeta import AMB_METADATA, TopicInfo, bag_metadata, dump_yaml, write_metadata_yaml
@@ -164,10 +164,11 @@ def repair_bag(bag_dir, backup: bool = True) -> RepairReport:
     if why:
         raise ValueError(why)
     path = _mcap_file(bag_dir)
-    try:
-        (bag_dir / ".space_reserve").unlink()      # the dead recorder's disk reserve
-    except OSError:
-        pass
+    for leftover in (".space_reserve", RECORDING_LOCK):     # the dead recorder's disk reserve and lock file
+        try:
+            (bag_dir / leftover).unlink()
+        except OSError:
+            pass
     complete = _is_complete(path)
     if complete:
         return _metadata_from_complete(bag_dir, path)
@@ -208,7 +209,7 @@ def repair_bag(bag_dir, backup: bool = True) -> RepairReport:
                                 qos, c.metadata.get("topic_type_hash", ""), cid, counts.get(cid, 0)))
     custom = dict(custom)
     custom["repaired"] = "true"
-    info = bag_metadata(bag_dir.name, topics, t0 or 0, t1 or 0, custom)
+    info = bag_metadata(bag_dir.name, topics, t0 or 0, t1 or 0, custom, file_name=path.name)
 
     with open(path, "r+b") as f:
         f.truncate(good_end)
@@ -323,7 +324,8 @@ def _metadata_from_complete(bag_dir: Path, path: Path) -> RepairReport:
         topics.append(TopicInfo(c.topic, summary.schemas[c.schema_id].name, qos,
                                 c.metadata.get("topic_type_hash", ""), cid,
                                 stats.channel_message_counts.get(cid, 0)))
-    info = bag_metadata(bag_dir.name, topics, stats.message_start_time, stats.message_end_time, custom)
+    info = bag_metadata(bag_dir.name, topics, stats.message_start_time, stats.message_end_time, custom,
+                        file_name=path.name)
     write_metadata_yaml(bag_dir, info)
     return RepairReport(str(bag_dir), True, stats.chunk_count, stats.message_count, path.stat().st_size, 0,
                         {t.name: t.count for t in topics})

@@ -271,3 +271,66 @@ def test_no_two_amb_daq_modules_import_each_other():
     pairs = sorted({tuple(sorted((a, b))) for a, deps in imports.items() for b in deps
                     if a != b and a in imports.get(b, ())})
     assert not pairs, f"modules importing each other: {pairs}"
+
+
+def _cmd(*args):
+    import subprocess
+    import sys
+    return subprocess.run([str(Path(sys.executable).parent / args[0]), *args[1:]], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_repair_of_a_renamed_bag_keeps_its_mcap_file_name(tmp_path):
+    """Outside tester: `cp -r bags/<run> copy && amb-bag-repair copy` rewrote metadata.yaml to name
+    copy_0.mcap, which does not exist, and the good bag no longer opened. The name must be the
+    file's; rosbags (not our reader) opens the copy with every message after the repair."""
+    import shutil
+    _write(tmp_path / "run", n=100)
+    shutil.copytree(tmp_path / "run", tmp_path / "copy")
+    run = _cmd("amb-bag-repair", str(tmp_path / "copy"))
+    assert run.returncode == 0, run.stderr
+    info = yaml.safe_load((tmp_path / "copy" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == ["run_0.mcap"] and info["files"][0]["path"] == "run_0.mcap"
+    read, _ = _read(tmp_path / "copy")
+    assert sum(len(v) for v in read.values()) == 110
+
+
+def test_a_bag_being_recorded_is_not_called_killed_nor_repaired(tmp_path):
+    """Outside tester: amb-analyze of a bag still being written said 'the recorder was killed: run
+    amb-bag-repair', and the repair went ahead under the live recorder (removing its disk reserve,
+    leaving a .orig). With the writer open in this process, both commands (other processes) refuse
+    in one line, exit 2, and touch nothing; once it closed, the bag opens as it is."""
+    bag = tmp_path / "live"
+    w, _ = _write(bag, n=100, close=False)
+    before = sorted(p.name for p in bag.iterdir())
+    for cmd in (["amb-analyze", str(bag)], ["amb-bag-repair", str(bag)]):
+        run = _cmd(*cmd)
+        lines = run.stderr.strip().splitlines()
+        assert run.returncode == 2 and len(lines) == 1, run.stderr
+        assert "is being recorded" in lines[0] and "killed" not in lines[0], lines
+    assert sorted(p.name for p in bag.iterdir()) == before, "nothing created, removed or copied"
+    w.close()
+    assert not (bag / ".recording").exists()
+    read, _ = _read(bag)
+    assert sum(len(v) for v in read.values()) == 110
+
+
+def test_a_killed_recorders_lock_file_does_not_block_the_repair(tmp_path):
+    """A recorder killed with SIGKILL leaves .recording behind, unlocked (the kernel dropped the
+    lock with the process): the bag is 'killed', and the repair removes the file."""
+    import subprocess
+    import sys
+    bag = tmp_path / "dead"
+    code = ("import sys\nfrom pathlib import Path\nsys.path.insert(0, %r)\nfrom test_bag import _write\n"
+            "_write(Path(%r), n=100, close=False)\nprint('written', flush=True)\nsys.stdin.read()\n"
+            % (str(Path(__file__).parent), str(bag)))
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "written"
+    p.kill()
+    p.wait()
+    assert (bag / ".recording").exists()
+    run = _cmd("amb-analyze", str(bag))
+    assert run.returncode == 2 and "amb-bag-repair" in run.stderr and "being recorded" not in run.stderr, run.stderr
+    run = _cmd("amb-bag-repair", str(bag))
+    assert run.returncode == 0, run.stderr
+    assert not (bag / ".recording").exists()
