@@ -50,6 +50,7 @@ class ControllerNode:
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self.stop_requested = False
         self.last_reply: list | None = None
+        self._last_t: float | None = None     # sim time of the last sample (rate check)
         self.stats = dict(samples=0, duplicates=0, refused=0, last_refusal="", sessions=0, rate_mismatch="",
                           last_sample_wall=None, rate=0.0)
         self._mark = (time.monotonic(), 0)
@@ -95,58 +96,64 @@ class ControllerNode:
         """Before the node goes (amb_ros.runner): stop serving fail/restore."""
         self.services.close()
 
-    def run(self) -> int:
+    def handle(self, data) -> list | None:
+        """One message taken from ``sensor_voltage``: the reply to publish, or None (a refused
+        sample whose k is unreadable, or nothing to repeat yet). A repeated k gets the same reply;
+        a k lower than the last one starts a new plant session (the controller resets)."""
         core = self.core
+        st = self.stats
+        st["last_sample_wall"] = time.monotonic()
+        try:
+            k, t, volts = lockstep.check_sensor(data)
+        except lockstep.BadMessage as exc:
+            st["refused"] += 1
+            st["last_refusal"] = str(exc)
+            if st["refused"] <= 5:
+                self.log.warn(f"refused sensor sample: {exc}")
+            kk = lockstep.sample_index_of(data)
+            if kk is not None and self.last_reply is not None:
+                reply = list(self.last_reply)
+                reply[0] = float(kk)
+                return reply
+            return None
+        with core.lock:
+            if self.last_reply is not None and k == int(self.last_reply[0]) and core.last_k == k:
+                st["duplicates"] += 1
+                reply = self.last_reply
+            else:
+                if core.last_k is not None and k < core.last_k:
+                    st["sessions"] += 1
+                    self.log.info(f"sample index went back ({core.last_k} -> {k}): new plant session, "
+                                  f"controller reset")
+                    core.reset()
+                    self._last_t = None
+                current, zeta = core.step(k, t, volts)
+                reply = [float(k), t, *current.tolist(), *zeta.tolist()]
+                self.last_reply = reply
+                st["samples"] += 1
+        last_t = self._last_t
+        if last_t is not None and not st["rate_mismatch"]:
+            ts = 1.0 / self.rate
+            dt = t - last_t
+            if dt > 0 and abs(dt - ts) > 1e-3 * ts and k > 0:
+                st["rate_mismatch"] = (f"plant samples every {dt * 1e6:.3f} us, controller configured for "
+                                       f"{ts * 1e6:.3f} us (sample_rate_hz = {self.rate:g})")
+                self.log.warn(st["rate_mismatch"])
+        self._last_t = t
+        return reply
+
+    def run(self) -> int:
         inbox = self.inbox
         pub = self.pub
-        st = self.stats
         msg_out = Float64MultiArray()
-        ts = 1.0 / self.rate
-        last_t = None
         while not self.stop_requested:
             msg = inbox.take(0.2)
             if msg is None:
                 continue
-            st["last_sample_wall"] = time.monotonic()
-            data = msg.data
-            try:
-                k, t, volts = lockstep.check_sensor(data)
-            except lockstep.BadMessage as exc:
-                st["refused"] += 1
-                st["last_refusal"] = str(exc)
-                if st["refused"] <= 5:
-                    self.log.warn(f"refused sensor sample: {exc}")
-                kk = lockstep.sample_index_of(data)
-                if kk is not None and self.last_reply is not None:
-                    reply = list(self.last_reply)
-                    reply[0] = float(kk)
-                    msg_out.data = reply
-                    pub.publish(msg_out)
-                continue
-            with core.lock:
-                if self.last_reply is not None and k == int(self.last_reply[0]) and core.last_k == k:
-                    st["duplicates"] += 1
-                    reply = self.last_reply
-                else:
-                    if core.last_k is not None and k < core.last_k:
-                        st["sessions"] += 1
-                        self.log.info(f"sample index went back ({core.last_k} -> {k}): new plant session, "
-                                      f"controller reset")
-                        core.reset()
-                        last_t = None
-                    current, zeta = core.step(k, t, volts)
-                    reply = [float(k), t, *current.tolist(), *zeta.tolist()]
-                    self.last_reply = reply
-                    st["samples"] += 1
-            if last_t is not None and not st["rate_mismatch"]:
-                dt = t - last_t
-                if dt > 0 and abs(dt - ts) > 1e-3 * ts and k > 0:
-                    st["rate_mismatch"] = (f"plant samples every {dt * 1e6:.3f} us, controller configured for "
-                                           f"{ts * 1e6:.3f} us (sample_rate_hz = {self.rate:g})")
-                    self.log.warn(st["rate_mismatch"])
-            last_t = t
-            msg_out.data = reply
-            pub.publish(msg_out)
+            reply = self.handle(msg.data)
+            if reply is not None:
+                msg_out.data = reply
+                pub.publish(msg_out)
         return 0
 
 
