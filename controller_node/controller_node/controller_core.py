@@ -78,6 +78,22 @@ class LevitationMonitor:
         return self.levitated
 
 
+@dataclass(frozen=True)
+class RestoreRequest:
+    """One restore call as the core took it (:meth:`ControllerCore.request_restore`).
+
+    ``powered_on``: the power was off or a cut armed, and the call switched it on; ``was_levitated``:
+    the power was on and the last samples showed a levitated rotor; ``samples`` and ``session``:
+    :attr:`ControllerCore.samples` and :attr:`ControllerCore.sessions` at the call; ``t``: the sim
+    time of the last sample before it."""
+
+    powered_on: bool
+    was_levitated: bool
+    samples: int
+    session: int
+    t: float
+
+
 class ControllerCore:
     """Control law + amplifier + relay + levitation monitor for the four axes (x1, y1, x2, y2).
 
@@ -108,6 +124,8 @@ class ControllerCore:
         self.restored_at: float | None = None
         self.last_k: int | None = None
         self.last_t = math.nan
+        self.samples = 0                # samples stepped, all sessions
+        self.sessions = 0               # new plant sessions since the first (:meth:`new_session`)
         self.auto_fail_at: float | None = None     # sim time of a scripted fail request (sweeps, bench)
         self._auto_fired = False
         self.reset()
@@ -121,6 +139,11 @@ class ControllerCore:
         self.cut_k = None
         self.last_k = None
         self._auto_fired = False
+
+    def new_session(self) -> None:
+        """The plant restarted (its sample index went back): :meth:`reset`, counted in :attr:`sessions`."""
+        self.sessions += 1
+        self.reset()
 
     @property
     def pid(self):
@@ -182,6 +205,7 @@ class ControllerCore:
         self.monitor.update(t, disp)
         self.last_k = k
         self.last_t = t
+        self.samples += 1
         return current, self.relay.zeta
 
     # ---- fail / restore -------------------------------------------------------------
@@ -196,3 +220,20 @@ class ControllerCore:
         self.monitor.reset()
         self.cut_k = None
         self.restored_at = self.last_t if t is None else t
+
+    def request_restore(self) -> RestoreRequest:
+        """A restore call: power on at once if it is off or a cut is armed (:meth:`restore`).
+
+        The call is answered by :meth:`restore_done`, which asks for a sample taken after it: what
+        the core knows of the rotor is the samples it got, and those from before the call may
+        belong to a plant that has stopped since (killed: its last levitated samples say nothing
+        of a plant started again, whose rotor counts as levitated once its own samples show it)."""
+        powered_on = self.state != "energised"
+        was_levitated = not powered_on and self.monitor.levitated
+        if powered_on:
+            self.restore()
+        return RestoreRequest(powered_on, was_levitated, self.samples, self.sessions, self.last_t)
+
+    def restore_done(self, request: RestoreRequest) -> bool:
+        """Power on, and the rotor levitated in a sample taken after ``request``."""
+        return self.state == "energised" and self.monitor.levitated and self.samples > request.samples

@@ -209,16 +209,11 @@ class ControllerServices:
     def _on_restore(self, request):
         core = self.core
         with core.lock:
-            state = core.state
-            if state == "energised" and core.monitor.levitated:
-                return Trigger.Response(success=True, message=(
-                    f"already levitated (power on; levitated since t={core.monitor.since:.6f} s, "
-                    f"orbit radius {core.monitor.last_radius * 1e6:.1f} um)"))
-            if state != "energised":
-                core.restore()
-            t0 = core.restored_at if state != "energised" else core.last_t
-        if state != "energised":
-            self.node.get_logger().info(f"restore: power on at t={t0:.6f} s, waiting for levitation")
+            # power on now if it is off; the answer waits for a sample after the call (a plant that
+            # was killed, or one started again since, is not levitated by the samples of before)
+            req = core.request_restore()
+        if req.powered_on:
+            self.node.get_logger().info(f"restore: power on at t={req.t:.6f} s, waiting for levitation")
         timeout = float(self.values["restore_timeout_s"])
 
         def finish(ok: bool) -> Trigger.Response:
@@ -226,16 +221,34 @@ class ControllerServices:
                 crit = core.monitor.criteria
                 radius = core.monitor.last_radius
                 since = core.monitor.since
-            if ok:
-                how = f"power restored at t={t0:.6f} s" if state != "energised" else "power was on, orbit settling"
-                response = Trigger.Response(success=True, message=(
-                    f"levitated at t={since:.6f} s ({how}; orbit radius {radius * 1e6:.1f} um <= "
-                    f"{crit.fraction:g} x clearance {crit.clearance * 1e6:.0f} um, settled)"))
+                new_session = core.sessions != req.session
+                seen = core.samples - req.samples
+                last_k, last_t = core.last_k, core.last_t
+            r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
+            if new_session:
+                how = "power on from the start of a new plant session"
+            elif req.powered_on:
+                how = f"power restored at t={req.t:.6f} s"
             else:
-                r = "n/a" if math.isnan(radius) else f"{radius * 1e6:.1f} um"
+                how = "power was on, orbit settling"
+            if ok and req.was_levitated and not new_session:
+                response = Trigger.Response(success=True, message=(
+                    f"already levitated (power on; levitated since t={since:.6f} s, orbit radius {r})"))
+            elif ok:
+                response = Trigger.Response(success=True, message=(
+                    f"levitated at t={since:.6f} s ({how}; orbit radius {r} <= {crit.fraction:g} x clearance "
+                    f"{crit.clearance * 1e6:.0f} um, settled)"))
+            else:
+                if seen == 0:
+                    loop = "no sensor sample since the request (no plant running?)"
+                else:
+                    loop = (f"{seen} sensor samples since the request, the last one sample {last_k} at "
+                            f"t={last_t:.6f} s" + (" of a new plant session" if new_session else ""))
+                if how.startswith("power was on"):
+                    how = "power on"
                 response = Trigger.Response(success=False, message=(
-                    f"power restored at t={t0:.6f} s, but the rotor was not levitated within {timeout:g} s "
-                    f"(wall clock); orbit radius {r}"))
+                    f"{how}, but the rotor was not levitated within {timeout:g} s (wall clock); orbit radius "
+                    f"{r}; {loop}"))
             self.node.get_logger().info("restore: " + response.message)
             return response
-        return Wait(self._locked(lambda: core.state == "energised" and core.monitor.levitated), timeout, finish)
+        return Wait(self._locked(lambda: core.restore_done(req)), timeout, finish)

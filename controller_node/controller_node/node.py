@@ -125,7 +125,7 @@ class ControllerNode:
                     st["sessions"] += 1
                     self.log.info(f"sample index went back ({core.last_k} -> {k}): new plant session, "
                                   f"controller reset")
-                    core.reset()
+                    core.new_session()
                     self._last_t = None
                 current, zeta = core.step(k, t, volts)
                 reply = [float(k), t, *current.tolist(), *zeta.tolist()]
