@@ -167,12 +167,16 @@ class Bench:
             cmd += ["--params-file", str(path)]
         return cmd
 
-    def start(self) -> "Bench":
+    def refuse_bad_files(self) -> None:
+        """Exit 2 with one line when the parameters file or a Fast DDS profiles file is missing."""
         if not self.params_file.exists():
-            raise SystemExit(f"amb-bench: parameters file {self.params_file} does not exist")
+            _refuse(f"--params {str(self.params_file)!r}: the parameters file does not exist")
         missing = sorted({self.env[v] for v in PROFILE_VARS if self.env.get(v) and not Path(self.env[v]).is_file()})
         if missing:   # Fast DDS would print an error and fall back to its defaults: an open bench
-            raise SystemExit(f"amb-bench: Fast DDS profiles file {', '.join(missing)} does not exist")
+            _refuse(f"Fast DDS profiles file {', '.join(missing)} does not exist")
+
+    def start(self) -> "Bench":
+        self.refuse_bad_files()
         for name in self.nodes:
             if not _module_available(NODES.get(name, name)):
                 self.stop()
@@ -254,13 +258,22 @@ def _yaml_value(v):
     return v
 
 
+def _refuse(text: str):
+    """Bad input: one line on stderr, exit 2 (before any node starts)."""
+    print(f"amb-bench: {text}", file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
 def _parse_sets(items) -> dict:
     out = {}
     for item in items or []:
         key, sep, value = item.partition("=")
-        if not sep or "." not in key:
-            raise SystemExit(f"amb-bench: --set {item!r} is not accepted: expected node.parameter=value, "
-                             f"e.g. sim_node.seed=3")
+        node, dot, name = key.partition(".")
+        if not sep or not dot or not name:
+            _refuse(f"--set {item!r} is not accepted: expected node.parameter=value, e.g. sim_node.seed=3")
+        if node not in NODES:
+            _refuse(f"--set {item!r} is not accepted: node {node!r} is not one of the bench's nodes "
+                    f"({', '.join(NODES)})")
         out[key] = value
     return out
 
@@ -342,6 +355,7 @@ def cmd_up(args) -> int:
     nodes = ["sim_node", "controller_node"] + ([] if args.no_daq else ["daq_node"])
     nodes += foxglove_bridge_sets(args, sets)
     bench = Bench(args.params, sets, nodes)
+    bench.refuse_bad_files()
     # a second bench on this domain would share the first one's loop: refuse before starting any node
     refuse_if_bench_running("amb-bench", nodes)
     stop = {"sig": None}
@@ -583,6 +597,8 @@ def cmd_demo(args) -> int:
     except ValueError as exc:
         print(f"amb-bench demo: {exc}", file=sys.stderr)
         return 2
+    _parse_sets(args.set)                      # a bad --set: one line, exit 2, before either bench starts
+    Bench(args.params, {}, ()).refuse_bad_files()
     Path(args.bags).mkdir(parents=True, exist_ok=True)
     bags = {}
     if args.sequential:

@@ -46,3 +46,23 @@ def test_amb_bench_waits_and_seed_are_refused_before_any_work(tmp_path, domain, 
     assert f"argument {option}: '{argv[-1]}' is refused: accepted" in last and accepted in last, last
     assert p.stdout == "" and "Traceback" not in p.stderr
     assert not (tmp_path / "bags").exists(), "nothing written"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["up", "--set", "kp=3"], ["--set 'kp=3'", "node.parameter=value"]),
+    (["up", "--set", "nosuch_node.kp=1"], ["'nosuch_node'", "not one of the bench's nodes"]),
+    (["up", "--params", "/nonexistent.yaml"], ["--params '/nonexistent.yaml'", "does not exist"]),
+    (["demo", "--set", "nosuch.x=1"], ["'nosuch'", "not one of the bench's nodes"]),
+    (["demo", "--params", "/nonexistent.yaml"], ["--params '/nonexistent.yaml'", "does not exist"]),
+])
+def test_amb_bench_refuses_a_bad_set_or_params_file_before_any_node_starts(tmp_path, domain, argv, words):
+    """Outside testers: these exited 1 after 'starting sim_node, ...' (up), or inside the demo's bench
+    processes with a traceback; an unknown node in --set was silently ignored. One line, exit 2,
+    nothing started or written."""
+    env = {**os.environ, **domain.env()}
+    p = subprocess.run([sys.executable, "-m", "sim_node.bringup", *argv], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1, (p.returncode, p.stdout, p.stderr)
+    assert all(w in lines[0] for w in words), lines
+    assert "starting" not in p.stdout and not (tmp_path / "bags").exists()
