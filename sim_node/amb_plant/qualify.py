@@ -159,8 +159,9 @@ class QualifyOptions:
         for name, low, high in (("f_min_hz", 0.0, nyquist), ("f_max_hz", 0.0, nyquist),
                                 ("resolution_hz", 0.0, nyquist)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and low < v <= high):
-                raise ExcitationError(f"qualify: option {name} = {v!r} is out of range: accepted ({low:g}, {high:g}] Hz")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and low < v < high):
+                raise ExcitationError(f"qualify: option {name} = {v!r} is out of range: accepted ({low:g}, {high:g}) Hz "
+                                      f"(below Nyquist)")
         if self.f_max_hz <= self.f_min_hz:
             raise ExcitationError(f"qualify: option f_max_hz = {self.f_max_hz!r} is out of range: it must exceed "
                                   f"f_min_hz = {self.f_min_hz:g} Hz")

@@ -69,8 +69,10 @@ def _unwritable(tmp_path):
 
 
 @pytest.mark.parametrize("case", [
-    lambda tmp: (["--resolution-hz", "0"], "option resolution_hz = 0.0 is out of range: accepted (0, 50000] Hz"),
-    lambda tmp: (["--resolution-hz", "-1"], "option resolution_hz = -1.0 is out of range: accepted (0, 50000] Hz"),
+    lambda tmp: (["--resolution-hz", "0"], "option resolution_hz = 0.0 is out of range: accepted (0, 50000) Hz (below Nyquist)"),
+    lambda tmp: (["--resolution-hz", "-1"], "option resolution_hz = -1.0 is out of range: accepted (0, 50000) Hz (below Nyquist)"),
+    # Nyquist itself: the message named (0, 50000] and refused 50000 (0.5 / Ts rounds below it)
+    lambda tmp: (["--f-max-hz", "50000"], "option f_max_hz = 50000.0 is out of range: accepted (0, 50000) Hz (below Nyquist)"),
     lambda tmp: (["--channels", ""], "option channels = '' is not accepted: choose one or more of x1, y1, x2, y2"),
     lambda tmp: (["--seed", "-1"], "option seed = -1 is out of range: accepted 0..4294967295"),
     _bad_law,
