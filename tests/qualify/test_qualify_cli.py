@@ -77,7 +77,7 @@ def _unwritable(tmp_path):
     lambda tmp: (["--seed", "-1"], "option seed = -1 is out of range: accepted 0..4294967295"),
     _bad_law,
     _unwritable,
-], ids=["resolution-0", "resolution-negative", "channels-empty", "seed-negative", "coefficients-1e300",
+], ids=["resolution-0", "resolution-negative", "f-max-nyquist", "channels-empty", "seed-negative", "coefficients-1e300",
         "report-unwritable"])
 def test_bad_input_one_line_exit_2_before_any_work(tmp_path, case):
     """The user's command with one bad input: exit 2, one line on stderr naming the option and the
