@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 import yaml
@@ -23,6 +22,7 @@ from tqdm import tqdm
 
 from amb_control.lti import ControllerFileError, load_controller_file
 from amb_params import ParameterError, cli_types, load_parameters
+from amb_params.paths import unwritable
 
 from .cli import _progress_bar
 from .excitation import AXES, ExcitationError
@@ -46,17 +46,12 @@ def _design(path, params):
 
 
 def writable(option: str, path: str, is_dir: bool) -> None:
-    """Refuse (ParameterError, one line) an output path that cannot be written, before any work:
-    the directory (``--report``) or the file's directory (``--json``) is created and a probe file
-    written and removed there."""
-    where = Path(path) if is_dir else Path(path).parent
-    try:
-        where.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=where, prefix=".amb-qualify-probe-"):
-            pass
-    except OSError as exc:
-        raise ParameterError(f"option {option} = {path!r} is not accepted: cannot write in {str(where)!r} "
-                             f"({exc.strerror or exc})") from None
+    """Refuse (ParameterError, one line) an output path that cannot be written, before any work and
+    without creating anything (:func:`amb_params.paths.unwritable`: a ``--json`` that is a directory,
+    a ``--report`` under a file, a read-only place)."""
+    why = unwritable(path, kind="dir" if is_dir else "file")
+    if why:
+        raise ParameterError(f"option {option} = {path!r} is not accepted: cannot write: {why}")
 
 
 def build_parser() -> argparse.ArgumentParser:

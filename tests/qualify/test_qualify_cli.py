@@ -68,6 +68,17 @@ def _unwritable(tmp_path):
     return ["--report", str(blocker / "out")], f"option --report = '{blocker / 'out'}' is not accepted: cannot write"
 
 
+def test_a_json_path_that_is_a_directory_is_refused_before_any_work(tmp_path):
+    """Outside tester: `--json DIR` ran the whole qualification, then failed with a traceback. Now one
+    line, exit 2, nothing created (the check no longer makes directories either)."""
+    run = _run([*[a for a in SHORT if a != "--quiet"], "--json", str(tmp_path), "--report", str(tmp_path / "r")],
+               timeout=600)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1, run.stderr[-2000:]
+    assert lines[0] == f"amb-qualify: option --json = '{tmp_path}' is not accepted: cannot write: {tmp_path} is a directory, not a file"
+    assert run.stdout == "" and list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("case", [
     lambda tmp: (["--resolution-hz", "0"], "option resolution_hz = 0.0 is out of range: accepted (0, 50000) Hz (below Nyquist)"),
     lambda tmp: (["--resolution-hz", "-1"], "option resolution_hz = -1.0 is out of range: accepted (0, 50000) Hz (below Nyquist)"),
