@@ -314,10 +314,14 @@ def test_the_loopback_profile_is_a_fast_dds_profile_that_allows_loopback_only():
     assert int(udp.findtext("f:maxInitialPeersRange", namespaces=ns)) >= 32
 
 
-def test_a_missing_profiles_file_is_refused_before_any_node_starts(tmp_path):
+def test_a_missing_profiles_file_is_refused_before_any_node_starts(tmp_path, capsys):
     """Fast DDS reads a missing or broken profiles file as 'no file' (an error line, then its
-    default transports on every interface): amb-bench refuses to start instead."""
+    default transports on every interface): amb-bench refuses to start instead (bad input: one
+    line, exit 2)."""
     bench = Bench(nodes=("sim_node",), env={PROFILE_VARS[0]: str(tmp_path / "gone.xml")}, out=False)
-    with pytest.raises(SystemExit, match="gone.xml does not exist"):
+    with pytest.raises(SystemExit) as stop:
         bench.start()
+    assert stop.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0] == f"amb-bench: Fast DDS profiles file {tmp_path / 'gone.xml'} does not exist"
     assert bench.procs == {}
