@@ -549,6 +549,23 @@ def excite_linear(plant, ctrl, reference, axis_index, make_sequence, n_total, am
     return e, y, before, amplitude, samples, saturation_note(first, amplitude, ctrl.gains.current_limit, False), (p, c)
 
 
+def join_notes(*notes: str) -> str:
+    """The non-empty notes joined with "; " (a result's ``note``)."""
+    return "; ".join(n for n in notes if n)
+
+
+def grid_resolution(resolution_hz: float, speed_hz: float) -> float:
+    """The grid's line spacing: ``resolution_hz`` rounded to divide the running speed (so its
+    harmonics fall on lines); unchanged without a speed."""
+    if speed_hz <= 0:
+        return resolution_hz
+    return speed_hz / max(1, round(speed_hz / resolution_hz))
+
+
+#: the note of a restore whose rotor never touched a catcher bearing before power-on
+NO_CONTACT_NOTE = f"the rotor did not reach a catcher bearing within {MAX_FALL_S:g} s of the cut: restored in flight"
+
+
 def saturation_note(first: float, amplitude: float, limit_A: float, still_saturated: bool) -> str:
     """What the amplitude rule did when a coil's command reached the law's current limit ("" = nothing)."""
     if still_saturated:
@@ -588,9 +605,7 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     """G_s of one axis (the others closed) with a multisine at its probe injection point, then a
     zoomed multisine around the largest line (module docstring, "Peak")."""
     ts = ctrl.sample_time
-    resolution = options.resolution_hz
-    if avoid_hz > 0:
-        resolution = avoid_hz / max(1, round(avoid_hz / resolution))
+    resolution = grid_resolution(options.resolution_hz, avoid_hz)
     ex = parse_request({"signal": "multisine", "point": "probe", "channel": axis, "amplitude": amplitude,
                         "f_min_hz": options.f_min_hz, "f_max_hz": options.f_max_hz, "resolution_hz": resolution,
                         "periods": options.settle_periods + options.periods}, ts)
@@ -610,8 +625,8 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
                 state, reference, ex, ex.sequence * (amplitude / requested), e, y, before, options, guard, progress)
             samples += extra * ex.period
             if extra:
-                note = "; ".join(x for x in (note, f"{extra} settle periods added (a line still changed by more "
-                                                   f"than {100 * REPEATABILITY_LIMIT:.2g} % per period)") if x)
+                note = join_notes(note, f"{extra} settle periods added (a line still changed by more than "
+                                        f"{100 * REPEATABILITY_LIMIT:.2g} % per period)")
     except _Stopped as stop:
         return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude, stable=False,
                              reason=f"unstable during the {axis} measurement: {stop.reason}", max_radius_m=guard)
@@ -620,7 +635,7 @@ def measure_channel(plant, ctrl, params, axis: str, options: QualifyOptions, amp
     radius = float(np.max(np.maximum(np.hypot(d[:, 0], d[:, 1]), np.hypot(d[:, 2], d[:, 3]))))
     res = ChannelResult(axis, f, gs, go, amplitude, max_radius_m=radius, repeatability=rep,
                         resolution_hz=1.0 / (ex.period * ts), samples=samples, note=note)
-    res.note = "; ".join(x for x in (res.note, repeatability_note(rep)) if x)
+    res.note = join_notes(res.note, repeatability_note(rep))
     if options.zoom and f.size >= 3:
         try:
             zoom_lines(res, plant, ctrl, reference, ex.axis, options, amplitude, guard, progress)
@@ -667,7 +682,7 @@ def zoom_lines(res: ChannelResult, plant, ctrl, reference, axis_index, options, 
     res.zoom_f_hz, res.zoom_g_s, res.zoom_g_o = f, gs, go
     res.samples += samples
     if note:
-        res.note = "; ".join(x for x in (res.note, f"zoom: {note}") if x)
+        res.note = join_notes(res.note, f"zoom: {note}" if note else "")
 
 
 # ---- lift-off and restore ---------------------------------------------------------------------
@@ -820,8 +835,7 @@ def _restore_after_rub(plant, ctrl, params, options, model, progress=None) -> Tr
     tr = _transient(plant, ctrl, params, options.restore_s, "restore", model, progress)
     tr.at_power_on = state
     if first is None:
-        tr.note = "; ".join(x for x in (tr.note, f"the rotor did not reach a catcher bearing within "
-                                                 f"{MAX_FALL_S:g} s of the cut: restored in flight") if x)
+        tr.note = join_notes(tr.note, NO_CONTACT_NOTE)
     return tr
 
 

@@ -54,9 +54,9 @@ from std_srvs.srv import Trigger
 from amb_params import ParameterError, load_parameters
 from amb_ros.rosparams import StartupError, load_physics
 from amb_plant.excitation import AXES, ExcitationError, check_amplitude, parse_request
-from amb_plant.qualify import (GUARD_FRACTION, MAX_FALL_S, SATURATION_RETRIES, ChannelResult, QualifyOptions,
-                               QualifyResult, analyse_transient, line_response, orbit_zone, repeatability_note,
-                               saturation_note, zoom_plan)
+from amb_plant.qualify import (GUARD_FRACTION, MAX_FALL_S, NO_CONTACT_NOTE, SATURATION_RETRIES, ChannelResult,
+                               QualifyOptions, QualifyResult, analyse_transient, grid_resolution, join_notes,
+                               line_response, orbit_zone, repeatability_note, saturation_note, zoom_plan)
 from amb_ros import lockstep
 
 from .graph_client import hold_domain_lock
@@ -323,44 +323,41 @@ def measure_channel_hil(client: BenchClient, params, axis, options, amplitude, u
     """G_s of one axis over the bench: the grid multisine, then the zoom around its peak, as the
     embedded :func:`amb_plant.qualify.measure_channel` does, with V'_u subtracted from V'."""
     speed = unbalance.speed_hz
-    resolution = options.resolution_hz
-    if speed > 1.0:
-        resolution = speed / max(1, round(speed / resolution))
+    resolution = grid_resolution(options.resolution_hz, speed if speed > 1.0 else 0.0)
     request = {"signal": "multisine", "point": "probe", "channel": axis, "amplitude": amplitude,
                "f_min_hz": options.f_min_hz, "f_max_hz": options.f_max_hz, "resolution_hz": resolution,
                "periods": options.settle_periods + options.periods}
     j = AXES.index(axis)
 
-    def lines(ex, k0, loop, exc, settle, periods, bins, lines_hz):
+    def lines(ex, loop, exc, settle, periods, bins, lines_hz):
         seen = loop[:, 2 + j] - unbalance(loop[:, 1])[:, j]
         return line_response(ex.period, bins, lines_hz, exc[:, 2 + j], seen, settle, periods)
 
     try:
-        ex, k0, loop, exc, used, samples, note = excite_linear_hil(client, params, request, ts, timeout, log)
+        ex, _, loop, exc, used, samples, note = excite_linear_hil(client, params, request, ts, timeout, log)
     except _Caught as why:
         return ChannelResult(axis, np.zeros(0), np.zeros(0, complex), np.zeros(0, complex), amplitude,
                              stable=False, reason=f"unstable during the {axis} measurement: {why}")
-    f, gs, go, rep, _ = lines(ex, k0, loop, exc, options.settle_periods, options.periods, ex.line_bins, ex.lines_hz)
+    f, gs, go, rep, _ = lines(ex, loop, exc, options.settle_periods, options.periods, ex.line_bins, ex.lines_hz)
     r, _ = _radius(loop[:, 2:6] - exc[:, 2:6], params)
     res = ChannelResult(axis, f, gs, go, used, max_radius_m=float(np.max(r)), repeatability=rep,
                         resolution_hz=1.0 / (ex.period * ts), speed_hz=speed, samples=samples, note=note)
-    res.note = "; ".join(x for x in (res.note, repeatability_note(rep)) if x)
+    res.note = join_notes(res.note, repeatability_note(rep))
     if options.zoom and f.size >= 3:
         res.zoom_center_hz, n, bins = zoom_plan(f, gs, res.resolution_hz, ts)
         df = 1.0 / (n * ts)
         zoom = {**request, "amplitude": used, "f_min_hz": (bins[0] - 0.5) * df, "f_max_hz": (bins[-1] + 0.5) * df,
                 "resolution_hz": df, "periods": max(1, options.settle_periods) + 1}
         try:
-            zx, zk0, zloop, zexc, _, zsamples, znote = excite_linear_hil(client, params, zoom, ts, timeout, log)
+            zx, _, zloop, zexc, _, zsamples, znote = excite_linear_hil(client, params, zoom, ts, timeout, log)
         except _Caught as why:
             res.stable = False
             res.reason = f"unstable during the {axis} zoom around {res.zoom_center_hz:g} Hz: {why}"
             return res
-        res.zoom_f_hz, res.zoom_g_s, res.zoom_g_o, _, _ = lines(zx, zk0, zloop, zexc, max(1, options.settle_periods),
+        res.zoom_f_hz, res.zoom_g_s, res.zoom_g_o, _, _ = lines(zx, zloop, zexc, max(1, options.settle_periods),
                                                                1, zx.line_bins, zx.lines_hz)
         res.samples += zsamples
-        if znote:
-            res.note = "; ".join(x for x in (res.note, f"zoom: {znote}") if x)
+        res.note = join_notes(res.note, f"zoom: {znote}" if znote else "")
     return res
 
 
@@ -552,8 +549,7 @@ def _restore_hil(client, params, options, ts, timeout, log):
     tr.at_power_on = _state_at_power_on(events, t_cut, None if touched is None else t_contact, t_on,
                                         client.speed(t_on - 0.005, t_on))
     if touched is None:
-        tr.note = "; ".join(x for x in (tr.note, f"the rotor did not reach a catcher bearing within {MAX_FALL_S:g} s "
-                                                 f"of the cut: restored in flight") if x)
+        tr.note = join_notes(tr.note, NO_CONTACT_NOTE)
     return tr
 
 
